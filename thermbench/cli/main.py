@@ -1,0 +1,66 @@
+"""``thermbench`` entry point: the parser, logging, and the mapping of errors to exit codes."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from typing import TYPE_CHECKING
+
+from thermbench import __version__
+from thermbench.cli import inspect, simulate
+from thermbench.errors import ThermbenchError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+log = logging.getLogger('thermbench')
+
+COMMANDS = (simulate, inspect)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every subcommand registered."""
+    parser = _Parser(
+        prog='thermbench',
+        description='Thermal and RGB-D recordings to ORB-SLAM3 results you can trust.',
+    )
+    parser.add_argument('--version', action='version', version=f'thermbench {__version__}')
+    parser.add_argument('-v', '--verbose', action='count', default=0,
+                        help='more logging (-vv for debug)')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+    for module in COMMANDS:
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=(logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)],
+        format='%(levelname)s: %(message)s',
+    )
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.run(args))
+    except ThermbenchError as err:
+        print(f'thermbench {args.command}: error: {err}', file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print(f'thermbench {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':  # pragma: no cover
+    sys.exit(main())

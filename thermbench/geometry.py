@@ -1,0 +1,118 @@
+"""Camera models and rigid transforms shared by every layer.
+
+Poses are 4x4 float64 homogeneous matrices ``T_a_b`` that map points from frame ``b`` into
+frame ``a`` (``p_a = T_a_b @ p_b``). Quaternions are ``(qx, qy, qz, qw)`` as in ROS and TUM.
+Deliberately small: no lie-group machinery, only what converting and simulating need.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+from scipy.spatial.transform import Rotation
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """A pinhole camera with optional distortion, as a ROS ``CameraInfo`` describes it.
+
+    Attributes:
+        width: Image width in pixels.
+        height: Image height in pixels.
+        fx: Focal length along x in pixels.
+        fy: Focal length along y in pixels.
+        cx: Principal point x in pixels.
+        cy: Principal point y in pixels.
+        distortion_model: ``plumb_bob`` (k1 k2 p1 p2 k3) or ``equidistant`` (k1..k4).
+        distortion: The distortion coefficients in the model's order.
+
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    distortion_model: str = 'plumb_bob'
+    distortion: tuple[float, ...] = field(default=(0.0, 0.0, 0.0, 0.0, 0.0))
+
+    @property
+    def matrix(self) -> FloatArray:
+        """The 3x3 camera matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def scaled(self, width: int, height: int) -> Intrinsics:
+        """The same camera at another resolution (pixel-centre convention kept)."""
+        sx, sy = width / self.width, height / self.height
+        return Intrinsics(
+            width=width,
+            height=height,
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+            distortion_model=self.distortion_model,
+            distortion=self.distortion,
+        )
+
+    def pixel_rays(self) -> FloatArray:
+        """Unit-z rays through every pixel centre, shape ``(height, width, 3)``."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64),
+                           np.arange(self.height, dtype=np.float64))
+        return np.stack(
+            [(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1
+        )
+
+
+def pose_matrix(translation: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> FloatArray:
+    """A 4x4 transform from a translation and a ``(qx, qy, qz, qw)`` quaternion."""
+    t = np.eye(4)
+    t[:3, :3] = Rotation.from_quat(np.asarray(quat_xyzw, dtype=np.float64)).as_matrix()
+    t[:3, 3] = np.asarray(translation, dtype=np.float64)
+    return t
+
+
+def matrix_to_pose(t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Translation and ``(qx, qy, qz, qw)`` quaternion (``qw >= 0``) of a 4x4 transform."""
+    q = Rotation.from_matrix(t[:3, :3]).as_quat()
+    if q[3] < 0:
+        q = -q
+    return t[:3, 3].copy(), q
+
+
+def invert(t: FloatArray) -> FloatArray:
+    """The inverse of a rigid 4x4 transform."""
+    inv = np.eye(4)
+    inv[:3, :3] = t[:3, :3].T
+    inv[:3, 3] = -t[:3, :3].T @ t[:3, 3]
+    return inv
+
+
+def look_at(eye: npt.ArrayLike, target: npt.ArrayLike, up: npt.ArrayLike = (0, 0, 1)) -> FloatArray:
+    """Camera-to-world pose of an optical frame (x right, y down, z forward) at ``eye``.
+
+    Raises:
+        ValueError: ``target`` equals ``eye`` or the view direction is parallel to ``up``.
+
+    """
+    eye_v = np.asarray(eye, dtype=np.float64)
+    z = np.asarray(target, dtype=np.float64) - eye_v
+    norm = np.linalg.norm(z)
+    if norm == 0:
+        msg = 'look_at: target equals eye'
+        raise ValueError(msg)
+    z /= norm
+    x = np.cross(z, np.asarray(up, dtype=np.float64))
+    if np.linalg.norm(x) < 1e-9:
+        msg = 'look_at: view direction parallel to up'
+        raise ValueError(msg)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    t = np.eye(4)
+    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, y, z, eye_v
+    return t

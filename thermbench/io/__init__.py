@@ -1,0 +1,1 @@
+"""Reading and writing bags, decoding ROS messages, and TUM files."""
