@@ -36,6 +36,10 @@ if TYPE_CHECKING:
 
 BagFormat = Literal['ros1', 'ros2', 'mcap']
 BAG_FORMATS: tuple[str, ...] = get_args(BagFormat)
+#: Chunk compressions each format supports, the default first.
+COMPRESSIONS: dict[str, tuple[str, ...]] = {
+    'ros1': ('lz4', 'bz2', 'none'), 'mcap': ('zstd', 'none'), 'ros2': ('none',),
+}
 
 IMAGE = 'sensor_msgs/msg/Image'
 CAMERA_INFO = 'sensor_msgs/msg/CameraInfo'
@@ -91,15 +95,24 @@ class BagWriter:
         path: The bag to write (``.bag`` file, ROS2 bag directory, or ``.mcap`` file).
         fmt: ``ros1``, ``ros2`` or ``mcap``.
         force: Replace an existing ``path``.
+        compression: Chunk compression: ``lz4`` or ``bz2`` for ROS1 (default lz4), ``zstd``
+            for MCAP (default), ``none`` for either. ROS2 sqlite3 bags are uncompressed.
 
     Raises:
         InputError: ``path`` exists and ``force`` is not set, or its folder is not writable.
 
     """
 
-    def __init__(self, path: Path, *, fmt: BagFormat, force: bool = False) -> None:
+    def __init__(self, path: Path, *, fmt: BagFormat, force: bool = False,
+                 compression: str | None = None) -> None:
         if fmt not in BAG_FORMATS:
             msg = f'unknown bag format {fmt!r}; choose one of {", ".join(BAG_FORMATS)}'
+            raise InputError(msg)
+        allowed = COMPRESSIONS[fmt]
+        self.compression = allowed[0] if compression is None else compression
+        if self.compression not in allowed:
+            msg = (f'{fmt} bags support compression {", ".join(allowed)}, '
+                   f'not {self.compression!r}')
             raise InputError(msg)
         self.path = Path(path)
         self.fmt: BagFormat = fmt
@@ -127,11 +140,13 @@ class BagWriter:
             self._staging.mkdir()
             if self.is_ros1:
                 writer: Ros1Writer | Ros2Writer = Ros1Writer(self._staged)
-                writer.set_compression(Ros1Writer.CompressionFormat.LZ4)
+                if self.compression != 'none':
+                    writer.set_compression(Ros1Writer.CompressionFormat[self.compression.upper()])
             elif self.fmt == 'mcap':
                 writer = Ros2Writer(self._staged, version=9, storage_plugin=StoragePlugin.MCAP)
-                # STORAGE mode makes rosbags' MCAP writer zstd-compress each chunk.
-                writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+                if self.compression == 'zstd':
+                    # STORAGE mode makes rosbags' MCAP writer zstd-compress each chunk.
+                    writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
             else:
                 writer = Ros2Writer(self._staged, version=9, storage_plugin=StoragePlugin.SQLITE3)
             writer.open()

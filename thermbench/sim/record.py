@@ -1,0 +1,268 @@
+"""Record a simulated scenario as a bag: the stream schedule, the render loop, the writer.
+
+Stamps behave like real drivers': every stream starts at its own time, frame periods jitter,
+a few frames are lost in transport, and each message is received (bag time) a few
+milliseconds after its header stamp. The header stamp of every image is the exact instant
+it was rendered, so the mocap poses are exact ground truth for it.
+
+Frames are rendered one at a time in bag-time order, so memory stays flat however long
+the recording. The same seed gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from thermbench.errors import InputError
+from thermbench.geometry import invert
+from thermbench.io.bagwrite import BagFormat, BagWriter, Transform
+from thermbench.progress import progress
+from thermbench.sim.scenarios import SCENARIOS, Scenario
+from thermbench.sim.scene import cast
+from thermbench.sim.sensors import (
+    ColorSensor,
+    DepthSensor,
+    ThermalModel,
+    ThermalSensor,
+    apparent_temperature,
+)
+
+if TYPE_CHECKING:
+    from thermbench.geometry import FloatArray
+
+log = logging.getLogger(__name__)
+
+#: The recording's first instant (2023-11-14T22:13:20Z): fixed, so seeds alone set the bytes.
+BASE_NS = 1_700_000_000_000_000_000
+
+THERMAL_TOPIC = '/thermal/image_raw'
+THERMAL_INFO_TOPIC = '/thermal/camera_info'
+COLOR_TOPIC = '/camera/color/image_raw'
+COLOR_INFO_TOPIC = '/camera/color/camera_info'
+DEPTH_TOPIC = '/camera/aligned_depth_to_color/image_raw'
+DEPTH_INFO_TOPIC = '/camera/aligned_depth_to_color/camera_info'
+MOCAP_TOPIC = '/mocap/pose'
+TF_STATIC_TOPIC = '/tf_static'
+
+WORLD_FRAME = 'world'
+BODY_FRAME = 'body'
+THERMAL_FRAME = 'thermal_optical_frame'
+COLOR_FRAME = 'camera_color_optical_frame'
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """What to record.
+
+    Attributes:
+        scenario: One of ``SCENARIOS``.
+        duration_s: Length of the recording; None takes the scenario's default.
+        thermal_size: Thermal resolution (width, height).
+        color_size: Colour and depth resolution; None picks the thermal width at 4:3.
+        seed: Seeds layout, textures, motion jitter, noise and stamps.
+        thermal_rate_hz: Thermal frame rate.
+        rgbd_rate_hz: Colour and depth frame rate.
+        mocap_rate_hz: Motion-capture rate.
+        ffc_interval_s: Seconds between flat-field corrections.
+        drop_fraction: Share of image frames lost in transport.
+
+    """
+
+    scenario: str
+    duration_s: float | None = None
+    thermal_size: tuple[int, int] = (640, 512)
+    color_size: tuple[int, int] | None = None
+    seed: int = 0
+    thermal_rate_hz: float = 30.0
+    rgbd_rate_hz: float = 30.0
+    mocap_rate_hz: float = 120.0
+    ffc_interval_s: float = 60.0
+    drop_fraction: float = 0.004
+
+
+@dataclass
+class SimSummary:
+    """What a recording contains (for the CLI and for tests)."""
+
+    path: Path
+    scenario: str
+    duration_s: float
+    counts: dict[str, int] = field(default_factory=dict)
+    dropped: dict[str, int] = field(default_factory=dict)
+    ffc_s: list[float] = field(default_factory=list)
+
+
+@dataclass(frozen=True, order=True)
+class _Event:
+    log_ns: int
+    order: int
+    stream: str
+    stamp_ns: int
+    index: int
+
+
+def _frame_times(rng: np.random.Generator, start_s: float, rate_hz: float,
+                 duration_s: float) -> FloatArray:
+    """Capture instants of a free-running camera: a nominal period with small jitter."""
+    n = int(np.floor((duration_s - start_s) * rate_hz))
+    period = 1.0 / rate_hz
+    times = start_s + period * np.arange(max(n, 0)) + rng.normal(0.0, 0.0004, max(n, 0))
+    return np.maximum.accumulate(times)
+
+
+def _drops(rng: np.random.Generator, n: int, fraction: float) -> set[int]:
+    count = int(round(n * fraction))
+    if n > 60 and fraction > 0:
+        count = max(count, 1)
+    return set(rng.choice(np.arange(5, max(n, 6)), size=min(count, max(n - 5, 0)),
+                          replace=False).tolist())
+
+
+def build_scenario(options: SimOptions) -> tuple[Scenario, np.random.SeedSequence]:
+    """The scenario for ``options`` and the seed sequence its random streams come from.
+
+    Raises:
+        InputError: Unknown scenario.
+
+    """
+    if options.scenario not in SCENARIOS:
+        msg = f'unknown scenario {options.scenario!r}; choose one of {", ".join(SCENARIOS)}'
+        raise InputError(msg)
+    seeds = np.random.SeedSequence([options.seed, 0x7E4B])
+    layout = np.random.default_rng(seeds.spawn(1)[0])
+    width, height = options.thermal_size
+    color = options.color_size or (width, width * 3 // 4)
+    scenario = SCENARIOS[options.scenario](layout, (width, height), color)
+    scenario.scene.seed = options.seed
+    return scenario, seeds
+
+
+def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = False,
+             compression: str | None = None) -> SimSummary:
+    """Render ``options.scenario`` and write it to ``out`` as a bag of ``fmt``.
+
+    Returns:
+        What was written.
+
+    Raises:
+        InputError: Unknown scenario, bad option, or ``out`` exists without ``force``.
+
+    ``compression`` is the bag's chunk compression (see ``BagWriter``).
+
+    """
+    scenario, seeds = build_scenario(options)
+    duration = options.duration_s if options.duration_s is not None else scenario.duration_s
+    if not duration > 0:
+        msg = f'duration must be positive, got {duration}'
+        raise InputError(msg)
+    _, r_sched, r_therm, r_color, r_depth = (np.random.default_rng(s) for s in seeds.spawn(5))
+    rig = scenario.rig
+
+    thermal_t = _frame_times(r_sched, float(r_sched.uniform(0.05, 0.2)),
+                             options.thermal_rate_hz, duration)
+    color_t = _frame_times(r_sched, float(r_sched.uniform(0.1, 0.3)), options.rgbd_rate_hz,
+                           duration)
+    mocap_t = np.arange(0.0, duration, 1.0 / options.mocap_rate_hz)
+    thermal_drop = _drops(r_sched, len(thermal_t), options.drop_fraction)
+    color_drop = _drops(r_sched, len(color_t), options.drop_fraction)
+
+    def ns(t: float) -> int:
+        return BASE_NS + round(t * 1e9)
+
+    events: list[_Event] = [_Event(ns(0.0), 0, 'tf', ns(0.0), 0)]
+    for i, t in enumerate(mocap_t):
+        lat = 0.002 + abs(r_sched.normal(0, 0.0005))
+        events.append(_Event(ns(t + lat), 1, 'mocap', ns(t), i))
+    for i, t in enumerate(thermal_t):
+        lat = 0.008 + abs(r_sched.normal(0, 0.002))
+        if i not in thermal_drop:
+            events.append(_Event(ns(t + lat), 2, 'thermal', ns(t), i))
+    for i, t in enumerate(color_t):
+        lat = 0.015 + abs(r_sched.normal(0, 0.003))
+        if i not in color_drop:
+            events.append(_Event(ns(t + lat), 3, 'rgbd', ns(t), i))
+    events.sort()
+
+    model = ThermalModel(ffc_interval_s=options.ffc_interval_s)
+    thermal = ThermalSensor(rig.thermal.width, rig.thermal.height, model, r_therm, duration)
+    color = ColorSensor(r_color)
+    depth = DepthSensor(r_depth, fx=rig.color.fx)
+    t_body_color = rig.t_body_thermal @ rig.t_thermal_color
+
+    summary = SimSummary(path=out, scenario=scenario.name, duration_s=duration,
+                         ffc_s=[float(t) for t in thermal.ffc_times_s])
+    summary.dropped = {THERMAL_TOPIC: len(thermal_drop), COLOR_TOPIC: len(color_drop),
+                       DEPTH_TOPIC: len(color_drop)}
+    counts = dict.fromkeys((THERMAL_TOPIC, COLOR_TOPIC, DEPTH_TOPIC, MOCAP_TOPIC), 0)
+    # Sensors are stateful: dropped frames are still captured, only never published.
+    next_thermal = 0
+    next_color = 0
+
+    def thermal_frame(i: int) -> np.ndarray:
+        t = float(thermal_t[i])
+        temp = apparent_temperature(scenario.scene,
+                                    cast(scenario.scene, scenario.motion(t) @ rig.t_body_thermal,
+                                         rig.thermal))
+        return thermal.capture(t, temp)
+
+    with BagWriter(out, fmt=fmt, force=force, compression=compression) as bag:
+        for ev in progress(events, desc=f'simulate {scenario.name}'):
+            if ev.stream == 'tf':
+                bag.write_transforms(TF_STATIC_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
+                                     transforms=[
+                                         Transform(BODY_FRAME, THERMAL_FRAME, rig.t_body_thermal),
+                                         Transform(THERMAL_FRAME, COLOR_FRAME,
+                                                   rig.t_thermal_color),
+                                     ])
+            elif ev.stream == 'mocap':
+                bag.write_pose(MOCAP_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
+                               frame_id=WORLD_FRAME, pose=scenario.motion(float(mocap_t[ev.index])))
+                counts[MOCAP_TOPIC] += 1
+            elif ev.stream == 'thermal':
+                while next_thermal < ev.index:  # frames lost in transport
+                    thermal_frame(next_thermal)
+                    next_thermal += 1
+                frame = thermal_frame(ev.index)
+                next_thermal = ev.index + 1
+                bag.write_image(THERMAL_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
+                                frame_id=THERMAL_FRAME, image=frame, encoding='mono16')
+                bag.write_camera_info(THERMAL_INFO_TOPIC, stamp_ns=ev.stamp_ns,
+                                      log_ns=ev.log_ns + 1000, frame_id=THERMAL_FRAME,
+                                      intrinsics=rig.thermal)
+                counts[THERMAL_TOPIC] += 1
+            else:
+                while next_color <= ev.index:
+                    t = float(color_t[next_color])
+                    hits = cast(scenario.scene, scenario.motion(t) @ t_body_color, rig.color)
+                    rgb = color.capture(scenario.scene, hits)
+                    dep = depth.capture(scenario.scene, hits)
+                    next_color += 1
+                for topic, info, image, enc, off in (
+                    (COLOR_TOPIC, COLOR_INFO_TOPIC, rgb, 'rgb8', 0),
+                    (DEPTH_TOPIC, DEPTH_INFO_TOPIC, dep, '16UC1', 2000),
+                ):
+                    bag.write_image(topic, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns + off,
+                                    frame_id=COLOR_FRAME, image=image, encoding=enc)
+                    bag.write_camera_info(info, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns + off + 1000,
+                                          frame_id=COLOR_FRAME, intrinsics=rig.color)
+                    counts[topic] += 1
+    summary.counts = counts
+    log.info('wrote %s: %s', out, counts)
+    return summary
+
+
+def camera_pose(scenario: Scenario, t_s: float, *, camera: str = 'thermal') -> FloatArray:
+    """Ground-truth ``T_world_camera`` of the thermal or colour optical frame at ``t_s``."""
+    t_body = scenario.rig.t_body_thermal
+    if camera == 'color':
+        t_body = t_body @ scenario.rig.t_thermal_color
+    return scenario.motion(t_s) @ t_body
+
+
+__all__ = ['BASE_NS', 'SimOptions', 'SimSummary', 'build_scenario', 'camera_pose', 'invert',
+           'simulate']

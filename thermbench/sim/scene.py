@@ -1,0 +1,195 @@
+"""Scenes of axis-aligned rectangles and boxes, ray cast in numpy.
+
+Rooms, corridors and the objects in them are built from axis-aligned rectangles
+(``Quad``); a box is six of them. That is enough for the paper's indoor scenarios, keeps
+the ray cast a handful of vectorised array operations per rectangle, and gives every hit
+two in-plane world coordinates that anchor the procedural textures to the surface.
+
+What a surface looks like (temperature, emissivity, albedo) lives in ``Material``; how a
+sensor turns that into counts or colour lives in ``thermbench.sim.sensors``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from thermbench.geometry import FloatArray, Intrinsics
+
+F32 = npt.NDArray[np.float32]
+
+
+@dataclass(frozen=True)
+class Material:
+    """How a surface appears to the thermal camera, the colour camera and the depth camera.
+
+    Attributes:
+        name: A label, e.g. ``wall`` or ``foil``.
+        temperature_c: Mean surface temperature in degrees Celsius.
+        temperature_texture_k: Amplitude of the fine temperature pattern (kelvin).
+        temperature_scale_m: Feature size of that pattern (metres).
+        temperature_gradient_k_per_m: Vertical temperature gradient (warm air rises).
+        emissivity: Thermal emissivity; the rest of the radiance is the reflected scene.
+        albedo: Mean visible reflectance in [0, 1].
+        albedo_texture: Amplitude of the visible pattern (fraction of the albedo).
+        albedo_scale_m: Feature size of the visible pattern (metres).
+        tint: Relative RGB colour.
+        seam_spacing_m: Joints (tiles, panels) every so many metres; 0 for none.
+        seam_k: Temperature of the joints relative to the surface (kelvin).
+        seam_albedo: Albedo change on the joints.
+        depth_valid: False for surfaces an active-stereo camera cannot measure (mirrors, foil).
+
+    """
+
+    name: str
+    temperature_c: float = 21.0
+    temperature_texture_k: float = 0.25
+    temperature_scale_m: float = 0.08
+    temperature_gradient_k_per_m: float = 0.3
+    emissivity: float = 0.95
+    albedo: float = 0.5
+    albedo_texture: float = 0.35
+    albedo_scale_m: float = 0.12
+    tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    seam_spacing_m: float = 0.0
+    seam_k: float = 0.0
+    seam_albedo: float = 0.0
+    depth_valid: bool = True
+
+
+@dataclass(frozen=True)
+class Quad:
+    """An axis-aligned rectangle: ``axis`` is its normal axis (0 x, 1 y, 2 z) at ``offset``.
+
+    ``lo`` and ``hi`` bound it along the other two axes, in increasing axis order (for
+    ``axis=1`` these are x then z).
+    """
+
+    axis: int
+    offset: float
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    material: int
+
+
+@dataclass(frozen=True)
+class Lamp:
+    """A point light for the colour camera; ``power`` is its illuminance at 1 m."""
+
+    position: tuple[float, float, float]
+    power: float
+
+
+@dataclass
+class Scene:
+    """Geometry, materials and light of one scenario.
+
+    Attributes:
+        quads: Every rectangle of the scene.
+        materials: Indexed by ``Quad.material``.
+        lamps: Point lights (colour camera only; lamps are hot objects in thermal if modelled).
+        ambient: Illuminance everywhere (0.01 is a dark room, 1.0 a lit one).
+        reflected_c: Temperature that low-emissivity surfaces reflect (degrees Celsius).
+        seed: Seeds the surface textures.
+
+    """
+
+    quads: list[Quad] = field(default_factory=list)
+    materials: list[Material] = field(default_factory=list)
+    lamps: list[Lamp] = field(default_factory=list)
+    ambient: float = 1.0
+    reflected_c: float = 10.0
+    seed: int = 0
+
+    def material(self, mat: Material) -> int:
+        """Register a material and return its index."""
+        self.materials.append(mat)
+        return len(self.materials) - 1
+
+    def add_quad(self, axis: int, offset: float, lo: tuple[float, float],
+                 hi: tuple[float, float], material: int) -> None:
+        """Add one rectangle (see ``Quad``)."""
+        self.quads.append(Quad(axis, float(offset), lo, hi, material))
+
+    def add_box(self, lo: tuple[float, float, float], hi: tuple[float, float, float],
+                material: int, *, open_faces: tuple[str, ...] = ()) -> None:
+        """Add the six faces of an axis-aligned box (a room is a box seen from inside).
+
+        ``open_faces`` leaves faces out: ``-x +x -y +y -z +z``.
+        """
+        for axis in range(3):
+            others = [a for a in range(3) if a != axis]
+            flo = (lo[others[0]], lo[others[1]])
+            fhi = (hi[others[0]], hi[others[1]])
+            name = 'xyz'[axis]
+            if f'-{name}' not in open_faces:
+                self.add_quad(axis, lo[axis], flo, fhi, material)
+            if f'+{name}' not in open_faces:
+                self.add_quad(axis, hi[axis], flo, fhi, material)
+
+
+@dataclass
+class Hits:
+    """What each pixel's ray hit.
+
+    Attributes:
+        depth_m: Distance along the optical axis (z), ``inf`` where nothing was hit; (H, W).
+        distance_m: Euclidean distance from the camera centre; (H, W).
+        material: Material index, -1 where nothing was hit; (H, W) int16.
+        axis: Normal axis of the surface hit; (H, W) int8.
+        point: World coordinates of the hit; (H, W, 3) float32.
+
+    """
+
+    depth_m: F32
+    distance_m: F32
+    material: npt.NDArray[np.int16]
+    axis: npt.NDArray[np.int8]
+    point: F32
+
+    def surface_uv(self) -> tuple[F32, F32]:
+        """The two in-plane world coordinates of each hit (texture coordinates, metres)."""
+        x, y, z = self.point[..., 0], self.point[..., 1], self.point[..., 2]
+        u = np.where(self.axis == 0, y, x)
+        v = np.where(self.axis == 2, y, z)
+        return u.astype(np.float32), v.astype(np.float32)
+
+
+def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
+    """Ray cast every pixel of ``camera`` at pose ``t_world_cam`` (camera-to-world, optical).
+
+    Returns:
+        The nearest hit of each pixel.
+
+    """
+    rays_cam = camera.pixel_rays().astype(np.float32)  # (H, W, 3), z = 1
+    rot = t_world_cam[:3, :3].astype(np.float32)
+    origin = t_world_cam[:3, 3].astype(np.float32)
+    dirs = rays_cam @ rot.T  # world direction per pixel, scaled so that depth = t
+    shape = dirs.shape[:2]
+    best = np.full(shape, np.inf, dtype=np.float32)
+    material = np.full(shape, -1, dtype=np.int16)
+    axis_hit = np.zeros(shape, dtype=np.int8)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        inv = [np.float32(1.0) / dirs[..., a] for a in range(3)]
+        for quad in scene.quads:
+            a = quad.axis
+            b, c = [k for k in range(3) if k != a]
+            t = (np.float32(quad.offset) - origin[a]) * inv[a]
+            pb = origin[b] + t * dirs[..., b]
+            pc = origin[c] + t * dirs[..., c]
+            hit = (
+                (t > 1e-3) & (t < best)
+                & (pb >= quad.lo[0]) & (pb <= quad.hi[0])
+                & (pc >= quad.lo[1]) & (pc <= quad.hi[1])
+            )
+            best[hit] = t[hit]
+            material[hit] = quad.material
+            axis_hit[hit] = a
+    safe = np.where(np.isfinite(best), best, 0.0).astype(np.float32)
+    point = origin + safe[..., None] * dirs
+    distance = safe * np.linalg.norm(rays_cam, axis=-1)
+    distance[~np.isfinite(best)] = np.inf
+    return Hits(best, distance.astype(np.float32), material, axis_hit, point.astype(np.float32))
