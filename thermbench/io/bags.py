@@ -370,9 +370,10 @@ class Bag:
             return self._open_reader().deserialize(raw, msgtype)
         except READ_ERRORS as err:
             detail = _describe(err, self.path)
+            remedy = _remedy(self.format, self._storage)
             msg = (
                 f'{self.path.name}: cannot decode the {msgtype} message on {topic} received at '
-                f'{time_ns} ns ({detail}); the bag is corrupt there: {_remedy(self.format, self._storage)}'
+                f'{time_ns} ns ({detail}); the bag is corrupt there: {remedy}'
             )
             raise BagError(msg) from None
 

@@ -41,9 +41,7 @@ NONE = 'none'
 
 _LABEL = {'thermal': 'thermal', 'depth': 'depth', 'rgb': 'colour', 'gt': 'ground-truth'}
 _THERMAL_WORDS = re.compile(r'thermal|lwir|flir|boson|(?<![a-z])ir(?![a-z])')
-_GT_WORDS = re.compile(
-    r'mocap|vicon|optitrack|qualisys|ground[_-]?truth|(?<![a-z])gt(?![a-z])'
-)
+_GT_WORDS = re.compile(r'mocap|vicon|optitrack|qualisys|ground[_-]?truth|(?<![a-z])gt(?![a-z])')
 _TRANSPORTS = ('compressed', 'compressedDepth', 'theora', 'zstd')
 _COLOUR = frozenset({'rgb8', 'bgr8', 'rgba8', 'bgra8'})
 
@@ -197,7 +195,9 @@ def survey_topics(
         else:
             rank = _RANKERS[role]
             ranked = sorted(
-                (r, t) for t in topics.values() if t.name not in taken and (r := rank(t)) is not None
+                (r, t)
+                for t in topics.values()
+                if t.name not in taken and (r := rank(t)) is not None
             )
             surveys[role] = _ranked_survey(role, ranked)
         if (chosen := surveys[role].chosen) is not None:
@@ -322,8 +322,7 @@ def _overridden(role: str, name: str, topics: Mapping[str, TopicInfo]) -> RoleSu
     if info.msgtype not in fits:
         kinds = ', '.join(t.rsplit('/', 1)[-1] for t in fits)
         msg = (
-            f'{flag} {name} carries {info.msgtype}, not {kinds}; '
-            f'the bag\'s {kind} topics: {fitting}'
+            f"{flag} {name} carries {info.msgtype}, not {kinds}; the bag's {kind} topics: {fitting}"
         )
         raise InputError(msg)
     return RoleSurvey(role=role, chosen=name, candidates=(name,), override=True)
@@ -361,5 +360,5 @@ def _missing_message(role: str, topics: Mapping[str, TopicInfo]) -> str:
     kind = 'pose' if role == 'gt' else 'image'
     return (
         f'no {_LABEL[role]} topic found: that is {_WHAT[role]}; '
-        f'the bag\'s {kind} topics: {listed or "none"}; pick one with {FLAGS[role]}'
+        f"the bag's {kind} topics: {listed or 'none'}; pick one with {FLAGS[role]}"
     )

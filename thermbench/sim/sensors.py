@@ -161,7 +161,7 @@ class ThermalSensor:
         first = m.ffc_first_s
         if first is None:
             first = min(m.ffc_interval_s, 0.45 * self.duration_s)
-        self.ffc_times_s = list(np.arange(first, self.duration_s, m.ffc_interval_s))
+        self.ffc_times_s = [float(t) for t in np.arange(first, self.duration_s, m.ffc_interval_s)]
         yy, xx = np.mgrid[0 : self.height, 0 : self.width].astype(np.float32)
         r2 = ((xx - self.width / 2) ** 2 + (yy - self.height / 2) ** 2) / (
             (self.width / 2) ** 2 + (self.height / 2) ** 2
