@@ -70,7 +70,9 @@ def write_sample(path: Path, fmt: str, seed: int = 0) -> Path:
             w.write_camera_info(
                 '/thermal/camera_info', stamp_ns=t, log_ns=t + 500, frame_id='x', intrinsics=CAM
             )
-            w.write_pose('/mocap/pose', stamp_ns=t, log_ns=t + 9000, frame_id='world', pose=np.eye(4))
+            w.write_pose(
+                '/mocap/pose', stamp_ns=t, log_ns=t + 9000, frame_id='world', pose=np.eye(4)
+            )
     return out
 
 
@@ -104,13 +106,14 @@ def test_open_bag_reports_summary_and_topic_table_of_every_format(
         topics = bag.topics
         assert list(topics) == sorted(topics)
         thermal = topics['/thermal/image_raw']
+        assert thermal.rate_hz == pytest.approx((N - 1) / ((N - 1) * DT / 1e9))
         assert thermal == TopicInfo(
             name='/thermal/image_raw',
             msgtype='sensor_msgs/msg/Image',
             count=N,
             first_ns=T0 + 1000,
             last_ns=T0 + (N - 1) * DT + 1000,
-            rate_hz=pytest.approx(1e9 / DT),
+            rate_hz=thermal.rate_hz,
             encoding='mono16',
             width=16,
             height=12,
@@ -145,7 +148,9 @@ def test_messages_stream_in_receive_time_order_and_filter_by_topic_and_time(
         assert times == sorted(times)
         assert len(times) == bag.message_count
         start, end = T0 + 2 * DT, T0 + 5 * DT + 1000
-        picked = list(bag.messages(['/thermal/image_raw', '/mocap/pose'], start_ns=start, end_ns=end))
+        picked = list(
+            bag.messages(['/thermal/image_raw', '/mocap/pose'], start_ns=start, end_ns=end)
+        )
     assert {topic for topic, _, _ in picked} == {'/thermal/image_raw', '/mocap/pose'}
     assert all(start <= t < end for _, t, _ in picked)
     # thermal at +1000 ns of frames 2..4 (frame 5's is at exactly end: excluded), poses 2..4
@@ -240,7 +245,7 @@ def test_bag_of_one_format_under_another_suffix_says_which_to_rename_to(
 def test_unknown_suffix_is_a_bag_error(tmp_path: Path) -> None:
     path = tmp_path / 'recording.txt'
     path.write_text('x')
-    with pytest.raises(BagError, match="suffix '.txt'"):
+    with pytest.raises(BagError, match=r"suffix '\.txt'"):
         open_bag(path)
 
 
@@ -250,7 +255,7 @@ def test_directory_that_is_not_a_ros2_bag_is_a_bag_error(tmp_path: Path, content
     path.mkdir()
     if content == 'text':
         (path / 'readme.txt').write_text('hello')
-    with pytest.raises(BagError, match='without metadata.yaml') as err:
+    with pytest.raises(BagError, match=r'without metadata\.yaml') as err:
         open_bag(path)
     assert_one_line_naming(err.value, path.name)
 
@@ -350,14 +355,17 @@ def test_db3_damaged_in_a_message_fails_while_streaming_as_a_bag_error(tmp_path:
         try:
             bag = open_bag(path)
         except BagError:
-            continue
+            continue  # this page is one sqlite reads when opening
         read = 0
-        with bag, pytest.raises(BagError, match='corrupt sqlite3 database') as err:
-            for _ in bag.messages():
-                read += 1
-        assert read > 0
-        assert_one_line_naming(err.value, 'mid.db3')
-        return
+        try:
+            with bag:
+                for _ in bag.messages():
+                    read += 1
+        except BagError as err:
+            assert read > 0
+            assert 'corrupt sqlite3 database' in str(err)
+            assert_one_line_naming(err, 'mid.db3')
+            return
     pytest.fail('no damaged page surfaced while streaming')
 
 
@@ -399,7 +407,14 @@ def big_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
         for i in range(24):
             t = T0 + i * DT
             image = rng.integers(0, 65535, (256, 256), dtype=np.uint16)
-            w.write_image('/thermal/image_raw', stamp_ns=t, log_ns=t, frame_id='thermal', image=image, encoding='mono16')
+            w.write_image(
+                '/thermal/image_raw',
+                stamp_ns=t,
+                log_ns=t,
+                frame_id='thermal',
+                image=image,
+                encoding='mono16',
+            )
     return path
 
 

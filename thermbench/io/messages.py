@@ -255,22 +255,22 @@ def camera_info_to_intrinsics(msg: Any, *, topic: str | None = None) -> Intrinsi
     d = [float(x) for x in np.asarray(_field(msg, 'd', 'D'), dtype=np.float64).reshape(-1)]
     model = str(msg.distortion_model) or 'plumb_bob'
     width, height = int(msg.width), int(msg.height)
-    where = _where(topic)
+    where = topic or 'camera_info'
     if k.size != 9 or k[0] <= 0 or k[4] <= 0 or width <= 0 or height <= 0:
         msg_ = (
-            f'camera_info{where} carries no calibration (size {width}x{height}, '
+            f'{where}: carries no calibration (size {width}x{height}, '
             f'K={k.tolist()}); calibrate the camera or pass its intrinsics explicitly'
         )
         raise InputError(msg_)
     if model not in _DISTORTION_LENGTHS:
         msg_ = (
-            f'camera_info{where} uses distortion model {model!r}; thermbench (like ORB-SLAM3) '
+            f'{where}: uses distortion model {model!r}; thermbench (like ORB-SLAM3) '
             'handles plumb_bob and equidistant: recalibrate with one of those'
         )
         raise InputError(msg_)
     n = _DISTORTION_LENGTHS[model]
     if any(d[n:]):
-        msg_ = f'camera_info{where}: {model} takes {n} coefficients, got {len(d)}: {d}'
+        msg_ = f'{where}: {model} takes {n} coefficients, got {len(d)}: {d}'
         raise InputError(msg_)
     coeffs = (d + [0.0] * n)[:n]
     return Intrinsics(

@@ -195,9 +195,12 @@ def survey_topics(
         else:
             rank = _RANKERS[role]
             ranked = sorted(
-                (r, t)
-                for t in topics.values()
-                if t.name not in taken and (r := rank(t)) is not None
+                (
+                    (r, t)
+                    for t in topics.values()
+                    if t.name not in taken and (r := rank(t)) is not None
+                ),
+                key=lambda rt: (rt[0], rt[1].name),
             )
             surveys[role] = _ranked_survey(role, ranked)
         if (chosen := surveys[role].chosen) is not None:

@@ -157,8 +157,43 @@ class Hits:
         return u.astype(np.float32), v.astype(np.float32)
 
 
+def _corners(quad: Quad) -> FloatArray:
+    """The four corners of a quad in world coordinates, in order around it, (4, 3)."""
+    b, c = [k for k in range(3) if k != quad.axis]
+    out = np.zeros((4, 3))
+    out[:, quad.axis] = quad.offset
+    out[:, b] = (quad.lo[0], quad.hi[0], quad.hi[0], quad.lo[0])
+    out[:, c] = (quad.lo[1], quad.lo[1], quad.hi[1], quad.hi[1])
+    return out
+
+
+def _window(quad: Quad, t_cam_world: FloatArray, camera: Intrinsics) -> tuple[slice, slice] | None:
+    """The pixel rectangle a quad can cover (clipped at the near plane), or None if unseen."""
+    near = 1e-3
+    pts = (t_cam_world[:3, :3] @ _corners(quad).T).T + t_cam_world[:3, 3]
+    visible = [p for p in pts if p[2] > near]
+    for k in range(4):
+        a, b = pts[k], pts[(k + 1) % 4]
+        if (a[2] > near) != (b[2] > near):
+            w = (near - a[2]) / (b[2] - a[2])
+            visible.append(a + w * (b - a))
+    if not visible:
+        return None
+    vis = np.array(visible)
+    u = camera.fx * vis[:, 0] / vis[:, 2] + camera.cx
+    v = camera.fy * vis[:, 1] / vis[:, 2] + camera.cy
+    u0, u1 = max(int(np.floor(u.min())), 0), min(int(np.ceil(u.max())) + 1, camera.width)
+    v0, v1 = max(int(np.floor(v.min())), 0), min(int(np.ceil(v.max())) + 1, camera.height)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    return slice(v0, v1), slice(u0, u1)
+
+
 def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
     """Ray cast every pixel of ``camera`` at pose ``t_world_cam`` (camera-to-world, optical).
+
+    Each rectangle is only intersected with the rays of the pixel window its projection
+    covers, so small objects cost little however many there are.
 
     Returns:
         The nearest hit of each pixel.
@@ -172,22 +207,27 @@ def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
     best = np.full(shape, np.inf, dtype=np.float32)
     material = np.full(shape, -1, dtype=np.int16)
     axis_hit = np.zeros(shape, dtype=np.int8)
+    t_cam_world = np.linalg.inv(t_world_cam)
     with np.errstate(divide='ignore', invalid='ignore'):
-        inv = [np.float32(1.0) / dirs[..., a] for a in range(3)]
         for quad in scene.quads:
+            win = _window(quad, t_cam_world, camera)
+            if win is None:
+                continue
             a = quad.axis
             b, c = [k for k in range(3) if k != a]
-            t = (np.float32(quad.offset) - origin[a]) * inv[a]
-            pb = origin[b] + t * dirs[..., b]
-            pc = origin[c] + t * dirs[..., c]
+            d = dirs[win]
+            t = (np.float32(quad.offset) - origin[a]) / d[..., a]
+            pb = origin[b] + t * d[..., b]
+            pc = origin[c] + t * d[..., c]
+            sub_best = best[win]
             hit = (
-                (t > 1e-3) & (t < best)
+                (t > 1e-3) & (t < sub_best)
                 & (pb >= quad.lo[0]) & (pb <= quad.hi[0])
                 & (pc >= quad.lo[1]) & (pc <= quad.hi[1])
             )
-            best[hit] = t[hit]
-            material[hit] = quad.material
-            axis_hit[hit] = a
+            sub_best[hit] = t[hit]
+            material[win][hit] = quad.material
+            axis_hit[win][hit] = a
     safe = np.where(np.isfinite(best), best, 0.0).astype(np.float32)
     point = origin + safe[..., None] * dirs
     distance = safe * np.linalg.norm(rays_cam, axis=-1)
