@@ -20,8 +20,10 @@ class Recorded:
     messages: dict[str, list[tuple[int, Any]]] = field(default_factory=lambda: defaultdict(list))
 
     def stamps(self, topic: str) -> np.ndarray:
-        return np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
-                         for _, m in self.messages[topic]], dtype=np.int64)
+        return np.array(
+            [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in self.messages[topic]],
+            dtype=np.int64,
+        )
 
     def log_times(self, topic: str) -> np.ndarray:
         return np.array([t for t, _ in self.messages[topic]], dtype=np.int64)

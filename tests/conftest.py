@@ -21,8 +21,14 @@ def boson_dir() -> Path:
 def sim_bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """``bright_line`` in all three formats, 3 s at 160x128 (thermal) and 128x96 (RGB-D)."""
     root = tmp_path_factory.mktemp('sim')
-    options = SimOptions('bright_line', duration_s=3.0, thermal_size=(160, 128),
-                         color_size=(128, 96), seed=3, ffc_interval_s=60.0)
+    options = SimOptions(
+        'bright_line',
+        duration_s=3.0,
+        thermal_size=(160, 128),
+        color_size=(128, 96),
+        seed=3,
+        ffc_interval_s=60.0,
+    )
     bags = {}
     for fmt, name in (('ros1', 'line.bag'), ('ros2', 'line_ros2'), ('mcap', 'line.mcap')):
         simulate(root / name, options, fmt=fmt)  # type: ignore[arg-type]

@@ -30,16 +30,19 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path: Path, fmt: str, n
     for folder, seed in (('a', '4'), ('b', '4'), ('c', '5')):
         (tmp_path / folder).mkdir()
         out = tmp_path / folder / name
-        assert main(['simulate', 'dark_circle', str(out), '--format', fmt, '--seed', seed,
-                     *SMALL]) == 0
+        assert (
+            main(['simulate', 'dark_circle', str(out), '--format', fmt, '--seed', seed, *SMALL])
+            == 0
+        )
         digests.append(_digest(out))
     assert digests[0] == digests[1]
     assert digests[0] != digests[2]
 
 
 def test_help_lists_simulate_and_inspect() -> None:
-    out = subprocess.run([sys.executable, '-m', 'thermbench', '--help'], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, '-m', 'thermbench', '--help'], capture_output=True, text=True, check=True
+    ).stdout
     assert 'simulate' in out
     assert 'inspect' in out
 
@@ -47,8 +50,7 @@ def test_help_lists_simulate_and_inspect() -> None:
 def test_format_follows_the_suffix_and_a_suffix_is_added(tmp_path: Path) -> None:
     assert main(['simulate', 'bright_line', str(tmp_path / 'a.bag'), *SMALL]) == 0
     assert (tmp_path / 'a.bag').read_bytes()[:13] == b'#ROSBAG V2.0\n'
-    assert main(['simulate', 'bright_line', str(tmp_path / 'b'), '--format', 'mcap',
-                 *SMALL]) == 0
+    assert main(['simulate', 'bright_line', str(tmp_path / 'b'), '--format', 'mcap', *SMALL]) == 0
     assert (tmp_path / 'b.mcap').read_bytes()[:8] == b'\x89MCAP0\r\n'
     assert main(['simulate', 'bright_line', str(tmp_path / 'c'), *SMALL]) == 0
     assert (tmp_path / 'c' / 'metadata.yaml').is_file()
@@ -63,22 +65,28 @@ def _fails_cleanly(capsys: pytest.CaptureFixture[str], argv: list[str], needle: 
     assert needle in err
 
 
-def test_unknown_scenario_names_the_choices(tmp_path: Path,
-                                            capsys: pytest.CaptureFixture[str]) -> None:
+def test_unknown_scenario_names_the_choices(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     _fails_cleanly(capsys, ['simulate', 'moon_base', str(tmp_path / 'x.bag')], 'bright_line')
     assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize('resolution', ['0x0', 'abc', '640', '10x10', '-5x20'])
-def test_bad_resolution_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                    resolution: str) -> None:
-    _fails_cleanly(capsys, ['simulate', 'bright_line', str(tmp_path / 'x.bag'),
-                            f'--thermal-resolution={resolution}'], '--thermal-resolution')
+def test_bad_resolution_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], resolution: str
+) -> None:
+    _fails_cleanly(
+        capsys,
+        ['simulate', 'bright_line', str(tmp_path / 'x.bag'), f'--thermal-resolution={resolution}'],
+        '--thermal-resolution',
+    )
     assert not list(tmp_path.iterdir())
 
 
-def test_existing_out_is_refused_without_force(tmp_path: Path,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_existing_out_is_refused_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / 'x.bag'
     out.write_bytes(b'precious')
     _fails_cleanly(capsys, ['simulate', 'bright_line', str(out), *SMALL], '--force')
@@ -88,36 +96,46 @@ def test_existing_out_is_refused_without_force(tmp_path: Path,
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason='root writes into read-only directories')
-def test_unwritable_directory_is_one_line(tmp_path: Path,
-                                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_unwritable_directory_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     locked = tmp_path / 'locked'
     locked.mkdir()
     locked.chmod(0o500)
     try:
-        _fails_cleanly(capsys, ['simulate', 'bright_line', str(locked / 'x.bag'), *SMALL],
-                       'writable')
+        _fails_cleanly(
+            capsys, ['simulate', 'bright_line', str(locked / 'x.bag'), *SMALL], 'writable'
+        )
     finally:
         locked.chmod(0o700)
 
 
-def test_missing_output_directory_is_one_line(tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
-    _fails_cleanly(capsys, ['simulate', 'bright_line', str(tmp_path / 'no' / 'x.bag'), *SMALL],
-                   'not a directory')
+def test_missing_output_directories_are_created(tmp_path: Path) -> None:
+    assert main(['simulate', 'bright_line', str(tmp_path / 'a' / 'b' / 'x.bag'), *SMALL]) == 0
+    assert (tmp_path / 'a' / 'b' / 'x.bag').is_file()
+    assert [p.name for p in (tmp_path / 'a' / 'b').iterdir()] == ['x.bag']
 
 
-def test_unwritable_location_is_one_line_even_as_root(tmp_path: Path,
-                                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_unwritable_location_is_one_line_even_as_root(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     # A path below a regular file cannot be created by anyone, root included.
     blocker = tmp_path / 'file'
     blocker.write_text('x')
-    _fails_cleanly(capsys, ['simulate', 'bright_line', str(blocker / 'x.bag'), *SMALL],
-                   str(blocker))
+    _fails_cleanly(
+        capsys, ['simulate', 'bright_line', str(blocker / 'x.bag'), *SMALL], str(blocker)
+    )
 
 
-@pytest.mark.parametrize('argv', [['--duration', '0'], ['--duration', 'nan'],
-                                  ['--rgbd-rate', '-1'], ['--format', 'ros1',
-                                                          '--compression', 'zstd']])
+@pytest.mark.parametrize(
+    'argv',
+    [
+        ['--duration', '0'],
+        ['--duration', 'nan'],
+        ['--rgbd-rate', '-1'],
+        ['--format', 'ros1', '--compression', 'zstd'],
+    ],
+)
 def test_bad_numbers_and_combinations_are_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
 ) -> None:
@@ -127,8 +145,9 @@ def test_bad_numbers_and_combinations_are_one_line(
     assert not list(tmp_path.iterdir())
 
 
-def test_interrupted_simulation_leaves_no_bag(tmp_path: Path,
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_interrupted_simulation_leaves_no_bag(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A bag is only renamed into place once complete: Ctrl-C mid-write leaves nothing."""
     from thermbench.sim import record
 

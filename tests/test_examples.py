@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from bagread import image, read_bag
+
 from thermbench.cli.main import main
 
 EXAMPLES = Path(__file__).parents[1] / 'examples' / 'data'
@@ -34,8 +34,9 @@ def test_examples_are_small_enough_to_ship() -> None:
 
 @pytest.mark.parametrize('name', NAMES)
 def test_every_example_contains_an_ffc_freeze(name: str) -> None:
-    frames = [image(m) for _, m in read_bag(EXAMPLES / f'{name}.bag').messages[
-        '/thermal/image_raw']]
+    frames = [
+        image(m) for _, m in read_bag(EXAMPLES / f'{name}.bag').messages['/thermal/image_raw']
+    ]
     frozen = [i for i in range(1, len(frames)) if np.array_equal(frames[i], frames[i - 1])]
     assert len(frozen) >= 5
     assert frozen == list(range(frozen[0], frozen[0] + len(frozen)))  # one run of repeats

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bagread import Recorded, image, read_bag
 from scipy.spatial.transform import Rotation, Slerp
 
-from bagread import Recorded, image, read_bag
 from thermbench.geometry import invert, pose_matrix
 
 EXPECTED_TYPES = {
@@ -43,13 +43,21 @@ def test_images_have_the_encodings_sizes_and_frame_ids_of_real_drivers(
     expect = {
         '/thermal/image_raw': ('mono16', 160, 128, 'thermal_optical_frame'),
         '/camera/color/image_raw': ('rgb8', 128, 96, 'camera_color_optical_frame'),
-        '/camera/aligned_depth_to_color/image_raw': ('16UC1', 128, 96,
-                                                     'camera_color_optical_frame'),
+        '/camera/aligned_depth_to_color/image_raw': (
+            '16UC1',
+            128,
+            96,
+            'camera_color_optical_frame',
+        ),
     }
     for topic, (encoding, width, height, frame) in expect.items():
         for _, msg in rec.messages[topic]:
             assert (msg.encoding, msg.width, msg.height, msg.header.frame_id) == (
-                encoding, width, height, frame)
+                encoding,
+                width,
+                height,
+                frame,
+            )
             assert msg.step == width * (3 if encoding == 'rgb8' else 2)
             assert msg.is_bigendian == 0
         info_topic = topic.rsplit('/', 1)[0] + '/camera_info'
@@ -58,7 +66,7 @@ def test_images_have_the_encodings_sizes_and_frame_ids_of_real_drivers(
 
 
 def test_thermal_is_raw16_near_the_boson_level_not_8_bit_in_16(
-    recorded: dict[str, Recorded]
+    recorded: dict[str, Recorded],
 ) -> None:
     frame = image(recorded['mcap'].messages['/thermal/image_raw'][20][1]).astype(float)
     assert 19000 < np.median(frame) < 23000
@@ -71,8 +79,11 @@ def test_rates_match_30_hz_cameras_and_a_120_hz_mocap(
     recorded: dict[str, Recorded], fmt: str
 ) -> None:
     rec = recorded[fmt]
-    for topic, rate in (('/thermal/image_raw', 30.0), ('/camera/color/image_raw', 30.0),
-                        ('/mocap/pose', 120.0)):
+    for topic, rate in (
+        ('/thermal/image_raw', 30.0),
+        ('/camera/color/image_raw', 30.0),
+        ('/mocap/pose', 120.0),
+    ):
         stamps = rec.stamps(topic) * 1e-9
         median_period = float(np.median(np.diff(stamps)))
         assert median_period == pytest.approx(1 / rate, rel=0.03)
@@ -80,7 +91,7 @@ def test_rates_match_30_hz_cameras_and_a_120_hz_mocap(
 
 
 def test_stamps_jitter_start_apart_arrive_late_and_some_frames_drop(
-    recorded: dict[str, Recorded]
+    recorded: dict[str, Recorded],
 ) -> None:
     rec = recorded['ros1']
     thermal = rec.stamps('/thermal/image_raw')
@@ -98,16 +109,20 @@ def test_stamps_jitter_start_apart_arrive_late_and_some_frames_drop(
 
 
 def test_tf_static_chains_body_to_thermal_to_colour_a_few_cm_apart(
-    recorded: dict[str, Recorded]
+    recorded: dict[str, Recorded],
 ) -> None:
-    (_, tf), = recorded['ros1'].messages['/tf_static']
+    ((_, tf),) = recorded['ros1'].messages['/tf_static']
     pairs = [(t.header.frame_id, t.child_frame_id) for t in tf.transforms]
-    assert pairs == [('body', 'thermal_optical_frame'),
-                     ('thermal_optical_frame', 'camera_color_optical_frame')]
+    assert pairs == [
+        ('body', 'thermal_optical_frame'),
+        ('thermal_optical_frame', 'camera_color_optical_frame'),
+    ]
     offset = tf.transforms[1].transform.translation
     assert 0.02 < np.linalg.norm([offset.x, offset.y, offset.z]) < 0.08
-    (_, info_t), (_, info_c) = (recorded['ros1'].messages['/thermal/camera_info'][0],
-                                recorded['ros1'].messages['/camera/color/camera_info'][0])
+    (_, info_t), (_, info_c) = (
+        recorded['ros1'].messages['/thermal/camera_info'][0],
+        recorded['ros1'].messages['/camera/color/camera_info'][0],
+    )
     assert info_t.K[0] != pytest.approx(info_c.K[0] * 160 / 128, rel=0.05)  # other optics
 
 
@@ -124,7 +139,9 @@ def test_the_three_formats_carry_identical_messages(recorded: dict[str, Recorded
         for topic in ('/thermal/image_raw', '/camera/aligned_depth_to_color/image_raw'):
             a, b = base.messages[topic], recorded[fmt].messages[topic]
             assert [t for t, _ in a] == [t for t, _ in b]
-            assert all(np.array_equal(image(x), image(y)) for (_, x), (_, y) in zip(a, b))
+            assert all(
+                np.array_equal(image(x), image(y)) for (_, x), (_, y) in zip(a, b, strict=True)
+            )
 
 
 # -- geometry: depth, intrinsics, extrinsics and mocap agree -------------------------------
@@ -150,13 +167,14 @@ def _mocap_at(rec: Recorded, stamp_ns: int) -> np.ndarray:
     return t
 
 
-def _reprojection_error(rec: Recorded, pairs: list[tuple[int, int]], *,
-                        pose_frame: dict[int, int] | None = None) -> float:
+def _reprojection_error(
+    rec: Recorded, pairs: list[tuple[int, int]], *, pose_frame: dict[int, int] | None = None
+) -> float:
     """Median relative error of depth frame i re-projected into frame j with mocap poses.
 
     ``pose_frame`` substitutes another frame's pose (to show the check can fail).
     """
-    (_, tf), = rec.messages['/tf_static']
+    ((_, tf),) = rec.messages['/tf_static']
     t_body_color = _tf_matrix(tf.transforms[0]) @ _tf_matrix(tf.transforms[1])
     _, info = rec.messages['/camera/aligned_depth_to_color/camera_info'][0]
     k = np.asarray(info.k).reshape(3, 3)
@@ -184,7 +202,7 @@ def _reprojection_error(rec: Recorded, pairs: list[tuple[int, int]], *,
 
 
 def test_ground_truth_reprojects_one_depth_frame_onto_another(
-    recorded: dict[str, Recorded]
+    recorded: dict[str, Recorded],
 ) -> None:
     """Depth, camera_info, tf_static and mocap all describe the same geometry."""
     assert _reprojection_error(recorded['mcap'], [(10, 25), (30, 50), (50, 75)]) < 0.02

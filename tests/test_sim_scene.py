@@ -19,8 +19,14 @@ def _brute_force(scene: Scene, t_world_cam: np.ndarray, camera: Intrinsics) -> n
             b, c = [k for k in range(3) if k != q.axis]
             t = (q.offset - origin[q.axis]) / rays[..., q.axis]
             pb, pc = origin[b] + t * rays[..., b], origin[c] + t * rays[..., c]
-            hit = ((t > 1e-3) & (t < best) & (pb >= q.lo[0]) & (pb <= q.hi[0])
-                   & (pc >= q.lo[1]) & (pc <= q.hi[1]))
+            hit = (
+                (t > 1e-3)
+                & (t < best)
+                & (pb >= q.lo[0])
+                & (pb <= q.hi[0])
+                & (pc >= q.lo[1])
+                & (pc <= q.hi[1])
+            )
             best[hit] = t[hit]
     return best
 

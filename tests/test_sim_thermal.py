@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-
 from bagread import image, read_bag
+
 from thermbench.sim import SimOptions, simulate
 from thermbench.sim.record import build_scenario, camera_pose
 from thermbench.sim.scene import cast
@@ -51,12 +51,17 @@ def test_ffc_interval_is_configurable_and_the_first_comes_early() -> None:
 
 
 def test_noise_and_fixed_pattern_are_of_boson_size(boson_dir: Path) -> None:
-    real = np.stack([cv2.imread(str(boson_dir / f'raw16_{i}.tiff'), cv2.IMREAD_UNCHANGED)
-                     for i in range(10)]).astype(float)
+    real = np.stack(
+        [cv2.imread(str(boson_dir / f'raw16_{i}.tiff'), cv2.IMREAD_UNCHANGED) for i in range(10)]
+    ).astype(float)
     real_noise = np.std(np.diff(real, axis=0), axis=0).mean() / np.sqrt(2)
     sensor = ThermalSensor(320, 256, ThermalModel(), np.random.default_rng(1), 100.0)
-    sim = np.stack([sensor.capture(t, np.full((256, 320), 21.0, np.float32))
-                    for t in np.arange(0, 10 / 30, 1 / 30)]).astype(float)
+    sim = np.stack(
+        [
+            sensor.capture(t, np.full((256, 320), 21.0, np.float32))
+            for t in np.arange(0, 10 / 30, 1 / 30)
+        ]
+    ).astype(float)
     sim_noise = np.std(np.diff(sim, axis=0), axis=0).mean() / np.sqrt(2)
     assert sim_noise == pytest.approx(real_noise, rel=0.4)
     col = sim.mean(axis=(0, 1))
@@ -95,7 +100,7 @@ def _median_counts(frame: tuple[np.ndarray, np.ndarray, list[str]], names: set[s
 
 
 def test_foil_reads_colder_than_the_wall_behind_it(
-    corridor_frame: tuple[np.ndarray, np.ndarray, list[str]]
+    corridor_frame: tuple[np.ndarray, np.ndarray, list[str]],
 ) -> None:
     wall = _median_counts(corridor_frame, {'wall'})
     foil = _median_counts(corridor_frame, {'foil'})
@@ -103,7 +108,7 @@ def test_foil_reads_colder_than_the_wall_behind_it(
 
 
 def test_hot_objects_read_hotter_than_the_wall(
-    corridor_frame: tuple[np.ndarray, np.ndarray, list[str]]
+    corridor_frame: tuple[np.ndarray, np.ndarray, list[str]],
 ) -> None:
     wall = _median_counts(corridor_frame, {'wall'})
     hot = _median_counts(corridor_frame, {'radiator', 'pipe', 'cabinet'})
@@ -127,10 +132,16 @@ def test_minmax_to_8_bit_gives_worse_orb_features_than_a_good_refinement(
     tmp_path: Path,
 ) -> None:
     bag = tmp_path / 'dark.mcap'
-    simulate(bag, SimOptions('dark_circle', duration_s=1.5, thermal_size=(320, 256),
-                             color_size=(64, 48), seed=1), fmt='mcap')
-    raws = [image(m).astype(np.float32) for _, m in
-            read_bag(bag).messages['/thermal/image_raw'][::3]]
+    simulate(
+        bag,
+        SimOptions(
+            'dark_circle', duration_s=1.5, thermal_size=(320, 256), color_size=(64, 48), seed=1
+        ),
+        fmt='mcap',
+    )
+    raws = [
+        image(m).astype(np.float32) for _, m in read_bag(bag).messages['/thermal/image_raw'][::3]
+    ]
     minmax = [cv2.normalize(r, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8) for r in raws]
     clahe = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8))
     good = []

@@ -62,8 +62,9 @@ class Intrinsics:
 
     def pixel_rays(self) -> FloatArray:
         """Unit-z rays through every pixel centre, shape ``(height, width, 3)``."""
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64),
-                           np.arange(self.height, dtype=np.float64))
+        u, v = np.meshgrid(
+            np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64)
+        )
         return np.stack(
             [(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1
         )

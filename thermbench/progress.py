@@ -16,7 +16,12 @@ T = TypeVar('T')
 def progress(items: Iterable[T], *, total: int | None = None, desc: str = '') -> Iterator[T]:
     """Iterate ``items`` with a progress bar on stderr, only when stderr is a terminal."""
     bar = tqdm(
-        items, total=total, desc=desc, unit='frame', leave=False,
-        disable=not sys.stderr.isatty(), dynamic_ncols=True,
+        items,
+        total=total,
+        desc=desc,
+        unit='frame',
+        leave=False,
+        disable=not sys.stderr.isatty(),
+        dynamic_ncols=True,
     )
     yield from bar

@@ -33,8 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
         description='Thermal and RGB-D recordings to ORB-SLAM3 results you can trust.',
     )
     parser.add_argument('--version', action='version', version=f'thermbench {__version__}')
-    parser.add_argument('-v', '--verbose', action='count', default=0,
-                        help='more logging (-vv for debug)')
+    parser.add_argument(
+        '-v', '--verbose', action='count', default=0, help='more logging (-vv for debug)'
+    )
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
     for module in COMMANDS:
         module.register(sub)

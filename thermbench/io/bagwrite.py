@@ -38,7 +38,9 @@ BagFormat = Literal['ros1', 'ros2', 'mcap']
 BAG_FORMATS: tuple[str, ...] = get_args(BagFormat)
 #: Chunk compressions each format supports, the default first.
 COMPRESSIONS: dict[str, tuple[str, ...]] = {
-    'ros1': ('lz4', 'bz2', 'none'), 'mcap': ('zstd', 'none'), 'ros2': ('none',),
+    'ros1': ('lz4', 'bz2', 'none'),
+    'mcap': ('zstd', 'none'),
+    'ros2': ('none',),
 }
 
 IMAGE = 'sensor_msgs/msg/Image'
@@ -48,9 +50,15 @@ TF_MESSAGE = 'tf2_msgs/msg/TFMessage'
 
 #: numpy dtype and channel count of each image encoding this writer produces.
 ENCODINGS: dict[str, tuple[str, int]] = {
-    'mono8': ('u1', 1), '8UC1': ('u1', 1), 'mono16': ('u2', 1), '16UC1': ('u2', 1),
-    '32FC1': ('f4', 1), 'rgb8': ('u1', 3), 'bgr8': ('u1', 3),
-    'rgba8': ('u1', 4), 'bgra8': ('u1', 4),
+    'mono8': ('u1', 1),
+    '8UC1': ('u1', 1),
+    'mono16': ('u2', 1),
+    '16UC1': ('u2', 1),
+    '32FC1': ('f4', 1),
+    'rgb8': ('u1', 3),
+    'bgr8': ('u1', 3),
+    'rgba8': ('u1', 4),
+    'bgra8': ('u1', 4),
 }
 
 
@@ -103,16 +111,16 @@ class BagWriter:
 
     """
 
-    def __init__(self, path: Path, *, fmt: BagFormat, force: bool = False,
-                 compression: str | None = None) -> None:
+    def __init__(
+        self, path: Path, *, fmt: BagFormat, force: bool = False, compression: str | None = None
+    ) -> None:
         if fmt not in BAG_FORMATS:
             msg = f'unknown bag format {fmt!r}; choose one of {", ".join(BAG_FORMATS)}'
             raise InputError(msg)
         allowed = COMPRESSIONS[fmt]
         self.compression = allowed[0] if compression is None else compression
         if self.compression not in allowed:
-            msg = (f'{fmt} bags support compression {", ".join(allowed)}, '
-                   f'not {self.compression!r}')
+            msg = f'{fmt} bags support compression {", ".join(allowed)}, not {self.compression!r}'
             raise InputError(msg)
         self.path = Path(path)
         self.fmt: BagFormat = fmt
@@ -128,20 +136,21 @@ class BagWriter:
         if self.path.exists() and not force:
             msg = f'{self.path} exists already; pass --force to replace it'
             raise InputError(msg)
-        if not self.path.parent.is_dir():
-            msg = f'{self.path.parent} is not a directory; create it first'
+        if self.path.parent.exists() and not self.path.parent.is_dir():
+            msg = f'cannot write {self.path}: {self.path.parent} is not a directory'
             raise InputError(msg)
 
     def __enter__(self) -> Self:
         # Written inside a hidden staging folder under the final name (a ROS2 bag names its
         # storage file after its directory), then moved out in one rename.
-        _remove(self._staging)
         try:
-            self._staging.mkdir()
+            _remove(self._staging)
+            self._staging.mkdir(parents=True)
             if self.is_ros1:
-                writer: Ros1Writer | Ros2Writer = Ros1Writer(self._staged)
+                ros1 = Ros1Writer(self._staged)
                 if self.compression != 'none':
-                    writer.set_compression(Ros1Writer.CompressionFormat[self.compression.upper()])
+                    ros1.set_compression(Ros1Writer.CompressionFormat[self.compression.upper()])
+                writer: Ros1Writer | Ros2Writer = ros1
             elif self.fmt == 'mcap':
                 writer = Ros2Writer(self._staged, version=9, storage_plugin=StoragePlugin.MCAP)
                 if self.compression == 'zstd':
@@ -150,8 +159,10 @@ class BagWriter:
             else:
                 writer = Ros2Writer(self._staged, version=9, storage_plugin=StoragePlugin.SQLITE3)
             writer.open()
-        except PermissionError as err:
-            _remove(self._staging)
+        except OSError as err:
+            # Permission denied, a file in the way, a read-only or full disk.
+            if self._staging.exists():
+                _remove(self._staging)
             msg = f'cannot write {self.path}: {err.strerror}; choose a writable directory'
             raise InputError(msg) from None
         self._writer = writer
@@ -170,8 +181,10 @@ class BagWriter:
             if exc_type is None:
                 writer.close()
                 # An MCAP bag is handed out as its bare storage file, which rosbags reads.
-                source = self._staged / f'{self._staged.name}.mcap' if self.fmt == 'mcap' else (
-                    self._staged
+                source = (
+                    self._staged / f'{self._staged.name}.mcap'
+                    if self.fmt == 'mcap'
+                    else (self._staged)
                 )
                 if self.path.exists():
                     _remove(self.path)
@@ -205,7 +218,7 @@ class BagWriter:
             raise ValueError(msg)
         height, width = arr.shape[:2]
         msg_type = self.typestore.types[IMAGE]
-        msg = msg_type(
+        message = msg_type(
             header=self._header(topic, stamp_ns, frame_id),
             height=height,
             width=width,
@@ -214,7 +227,7 @@ class BagWriter:
             step=width * channels * arr.itemsize,
             data=arr.reshape(-1).view(np.uint8),
         )
-        self._write(topic, IMAGE, log_ns, msg)
+        self._write(topic, IMAGE, log_ns, message)
 
     def write_camera_info(
         self, topic: str, *, stamp_ns: int, log_ns: int, frame_id: str, intrinsics: Intrinsics
@@ -271,9 +284,7 @@ class BagWriter:
                     child_frame_id=tf.child,
                     transform=ts['geometry_msgs/msg/Transform'](
                         translation=ts['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
-                        rotation=ts['geometry_msgs/msg/Quaternion'](
-                            x=q[0], y=q[1], z=q[2], w=q[3]
-                        ),
+                        rotation=ts['geometry_msgs/msg/Quaternion'](x=q[0], y=q[1], z=q[2], w=q[3]),
                     ),
                 )
             )

@@ -106,8 +106,9 @@ class _Event:
     index: int
 
 
-def _frame_times(rng: np.random.Generator, start_s: float, rate_hz: float,
-                 duration_s: float) -> FloatArray:
+def _frame_times(
+    rng: np.random.Generator, start_s: float, rate_hz: float, duration_s: float
+) -> FloatArray:
     """Capture instants of a free-running camera: a nominal period with small jitter."""
     n = int(np.floor((duration_s - start_s) * rate_hz))
     period = 1.0 / rate_hz
@@ -116,11 +117,12 @@ def _frame_times(rng: np.random.Generator, start_s: float, rate_hz: float,
 
 
 def _drops(rng: np.random.Generator, n: int, fraction: float) -> set[int]:
-    count = int(round(n * fraction))
+    count = round(n * fraction)
     if n > 60 and fraction > 0:
         count = max(count, 1)
-    return set(rng.choice(np.arange(5, max(n, 6)), size=min(count, max(n - 5, 0)),
-                          replace=False).tolist())
+    return set(
+        rng.choice(np.arange(5, max(n, 6)), size=min(count, max(n - 5, 0)), replace=False).tolist()
+    )
 
 
 def build_scenario(options: SimOptions) -> tuple[Scenario, np.random.SeedSequence]:
@@ -142,8 +144,14 @@ def build_scenario(options: SimOptions) -> tuple[Scenario, np.random.SeedSequenc
     return scenario, seeds
 
 
-def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = False,
-             compression: str | None = None) -> SimSummary:
+def simulate(
+    out: Path,
+    options: SimOptions,
+    *,
+    fmt: BagFormat,
+    force: bool = False,
+    compression: str | None = None,
+) -> SimSummary:
     """Render ``options.scenario`` and write it to ``out`` as a bag of ``fmt``.
 
     Returns:
@@ -163,10 +171,12 @@ def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = Fa
     _, r_sched, r_therm, r_color, r_depth = (np.random.default_rng(s) for s in seeds.spawn(5))
     rig = scenario.rig
 
-    thermal_t = _frame_times(r_sched, float(r_sched.uniform(0.05, 0.2)),
-                             options.thermal_rate_hz, duration)
-    color_t = _frame_times(r_sched, float(r_sched.uniform(0.1, 0.3)), options.rgbd_rate_hz,
-                           duration)
+    thermal_t = _frame_times(
+        r_sched, float(r_sched.uniform(0.05, 0.2)), options.thermal_rate_hz, duration
+    )
+    color_t = _frame_times(
+        r_sched, float(r_sched.uniform(0.1, 0.3)), options.rgbd_rate_hz, duration
+    )
     mocap_t = np.arange(0.0, duration, 1.0 / options.mocap_rate_hz)
     thermal_drop = _drops(r_sched, len(thermal_t), options.drop_fraction)
     color_drop = _drops(r_sched, len(color_t), options.drop_fraction)
@@ -194,10 +204,17 @@ def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = Fa
     depth = DepthSensor(r_depth, fx=rig.color.fx)
     t_body_color = rig.t_body_thermal @ rig.t_thermal_color
 
-    summary = SimSummary(path=out, scenario=scenario.name, duration_s=duration,
-                         ffc_s=[float(t) for t in thermal.ffc_times_s])
-    summary.dropped = {THERMAL_TOPIC: len(thermal_drop), COLOR_TOPIC: len(color_drop),
-                       DEPTH_TOPIC: len(color_drop)}
+    summary = SimSummary(
+        path=out,
+        scenario=scenario.name,
+        duration_s=duration,
+        ffc_s=[float(t) for t in thermal.ffc_times_s],
+    )
+    summary.dropped = {
+        THERMAL_TOPIC: len(thermal_drop),
+        COLOR_TOPIC: len(color_drop),
+        DEPTH_TOPIC: len(color_drop),
+    }
     counts = dict.fromkeys((THERMAL_TOPIC, COLOR_TOPIC, DEPTH_TOPIC, MOCAP_TOPIC), 0)
     # Sensors are stateful: dropped frames are still captured, only never published.
     next_thermal = 0
@@ -205,23 +222,32 @@ def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = Fa
 
     def thermal_frame(i: int) -> np.ndarray:
         t = float(thermal_t[i])
-        temp = apparent_temperature(scenario.scene,
-                                    cast(scenario.scene, scenario.motion(t) @ rig.t_body_thermal,
-                                         rig.thermal))
+        temp = apparent_temperature(
+            scenario.scene,
+            cast(scenario.scene, scenario.motion(t) @ rig.t_body_thermal, rig.thermal),
+        )
         return thermal.capture(t, temp)
 
     with BagWriter(out, fmt=fmt, force=force, compression=compression) as bag:
         for ev in progress(events, desc=f'simulate {scenario.name}'):
             if ev.stream == 'tf':
-                bag.write_transforms(TF_STATIC_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
-                                     transforms=[
-                                         Transform(BODY_FRAME, THERMAL_FRAME, rig.t_body_thermal),
-                                         Transform(THERMAL_FRAME, COLOR_FRAME,
-                                                   rig.t_thermal_color),
-                                     ])
+                bag.write_transforms(
+                    TF_STATIC_TOPIC,
+                    stamp_ns=ev.stamp_ns,
+                    log_ns=ev.log_ns,
+                    transforms=[
+                        Transform(BODY_FRAME, THERMAL_FRAME, rig.t_body_thermal),
+                        Transform(THERMAL_FRAME, COLOR_FRAME, rig.t_thermal_color),
+                    ],
+                )
             elif ev.stream == 'mocap':
-                bag.write_pose(MOCAP_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
-                               frame_id=WORLD_FRAME, pose=scenario.motion(float(mocap_t[ev.index])))
+                bag.write_pose(
+                    MOCAP_TOPIC,
+                    stamp_ns=ev.stamp_ns,
+                    log_ns=ev.log_ns,
+                    frame_id=WORLD_FRAME,
+                    pose=scenario.motion(float(mocap_t[ev.index])),
+                )
                 counts[MOCAP_TOPIC] += 1
             elif ev.stream == 'thermal':
                 while next_thermal < ev.index:  # frames lost in transport
@@ -229,11 +255,21 @@ def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = Fa
                     next_thermal += 1
                 frame = thermal_frame(ev.index)
                 next_thermal = ev.index + 1
-                bag.write_image(THERMAL_TOPIC, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns,
-                                frame_id=THERMAL_FRAME, image=frame, encoding='mono16')
-                bag.write_camera_info(THERMAL_INFO_TOPIC, stamp_ns=ev.stamp_ns,
-                                      log_ns=ev.log_ns + 1000, frame_id=THERMAL_FRAME,
-                                      intrinsics=rig.thermal)
+                bag.write_image(
+                    THERMAL_TOPIC,
+                    stamp_ns=ev.stamp_ns,
+                    log_ns=ev.log_ns,
+                    frame_id=THERMAL_FRAME,
+                    image=frame,
+                    encoding='mono16',
+                )
+                bag.write_camera_info(
+                    THERMAL_INFO_TOPIC,
+                    stamp_ns=ev.stamp_ns,
+                    log_ns=ev.log_ns + 1000,
+                    frame_id=THERMAL_FRAME,
+                    intrinsics=rig.thermal,
+                )
                 counts[THERMAL_TOPIC] += 1
             else:
                 while next_color <= ev.index:
@@ -246,10 +282,21 @@ def simulate(out: Path, options: SimOptions, *, fmt: BagFormat, force: bool = Fa
                     (COLOR_TOPIC, COLOR_INFO_TOPIC, rgb, 'rgb8', 0),
                     (DEPTH_TOPIC, DEPTH_INFO_TOPIC, dep, '16UC1', 2000),
                 ):
-                    bag.write_image(topic, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns + off,
-                                    frame_id=COLOR_FRAME, image=image, encoding=enc)
-                    bag.write_camera_info(info, stamp_ns=ev.stamp_ns, log_ns=ev.log_ns + off + 1000,
-                                          frame_id=COLOR_FRAME, intrinsics=rig.color)
+                    bag.write_image(
+                        topic,
+                        stamp_ns=ev.stamp_ns,
+                        log_ns=ev.log_ns + off,
+                        frame_id=COLOR_FRAME,
+                        image=image,
+                        encoding=enc,
+                    )
+                    bag.write_camera_info(
+                        info,
+                        stamp_ns=ev.stamp_ns,
+                        log_ns=ev.log_ns + off + 1000,
+                        frame_id=COLOR_FRAME,
+                        intrinsics=rig.color,
+                    )
                     counts[topic] += 1
     summary.counts = counts
     log.info('wrote %s: %s', out, counts)
@@ -264,5 +311,12 @@ def camera_pose(scenario: Scenario, t_s: float, *, camera: str = 'thermal') -> F
     return scenario.motion(t_s) @ t_body
 
 
-__all__ = ['BASE_NS', 'SimOptions', 'SimSummary', 'build_scenario', 'camera_pose', 'invert',
-           'simulate']
+__all__ = [
+    'BASE_NS',
+    'SimOptions',
+    'SimSummary',
+    'build_scenario',
+    'camera_pose',
+    'invert',
+    'simulate',
+]

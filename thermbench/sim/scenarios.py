@@ -92,7 +92,7 @@ def make_rig(
     t_thermal_color[:3, :3] = Rotation.from_euler(
         'xyz', rng.uniform(-1.0, 1.0, 3), degrees=True
     ).as_matrix()
-    t_thermal_color[:3, 3] = (0.045, 0.012, -0.004) + rng.uniform(-0.003, 0.003, 3)
+    t_thermal_color[:3, 3] = np.array([0.045, 0.012, -0.004]) + rng.uniform(-0.003, 0.003, 3)
     return Rig(
         thermal=_camera(*thermal_size, 50.0, rng),
         color=_camera(*color_size, 69.0, rng),
@@ -104,15 +104,22 @@ def make_rig(
 class Wobble:
     """Smooth, seeded jitter: a sum of sinusoids per dimension (hand shake, hover)."""
 
-    def __init__(self, rng: np.random.Generator, dims: int, amplitude: float,
-                 freq_hz: tuple[float, float], terms: int = 3) -> None:
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        dims: int,
+        amplitude: float,
+        freq_hz: tuple[float, float],
+        terms: int = 3,
+    ) -> None:
         self.freq = rng.uniform(*freq_hz, (dims, terms))
         self.phase = rng.uniform(0, 2 * np.pi, (dims, terms))
         self.amp = amplitude * rng.uniform(0.5, 1.0, (dims, terms)) / np.sqrt(terms)
 
     def __call__(self, t: float) -> FloatArray:
         """The jitter vector at ``t`` seconds."""
-        return np.sum(self.amp * np.sin(2 * np.pi * self.freq * t + self.phase), axis=1)
+        out: FloatArray = np.sum(self.amp * np.sin(2 * np.pi * self.freq * t + self.phase), axis=1)
+        return out
 
 
 def _pose(position: FloatArray, yaw: float, pitch: float, roll: float) -> FloatArray:
@@ -122,58 +129,233 @@ def _pose(position: FloatArray, yaw: float, pitch: float, roll: float) -> FloatA
     return t
 
 
+def _jitter(rng: np.random.Generator) -> Callable[..., float]:
+    """Layout jitter: a uniform offset in [-s, s] metres (s = 0.15 by default)."""
+
+    def j(s: float = 0.15) -> float:
+        return float(rng.uniform(-s, s))
+
+    return j
+
+
 # -- materials ------------------------------------------------------------------------------
 
 
 def _office_materials(scene: Scene, *, warm: float = 0.0) -> dict[str, int]:
     m = scene.material
     return {
-        'wall': m(Material('wall', 21.5 + warm, 0.22, 0.07, albedo=0.7, albedo_texture=0.25,
-                           tint=(1.0, 0.97, 0.92))),
-        'floor': m(Material('floor', 20.0 + warm, 0.25, 0.06, 0.0, albedo=0.35,
-                            albedo_texture=0.4, albedo_scale_m=0.05, tint=(0.8, 0.7, 0.6),
-                            seam_spacing_m=0.5, seam_k=-0.4, seam_albedo=-0.12)),
-        'ceiling': m(Material('ceiling', 23.0 + warm, 0.2, 0.1, albedo=0.8, albedo_texture=0.1,
-                              seam_spacing_m=0.6, seam_k=-0.5, seam_albedo=-0.2)),
-        'wood': m(Material('wood', 21.0 + warm, 0.35, 0.04, albedo=0.45, albedo_texture=0.5,
-                           albedo_scale_m=0.03, tint=(0.9, 0.65, 0.4))),
-        'poster': m(Material('poster', 21.7 + warm, 0.3, 0.03, albedo=0.6, albedo_texture=0.9,
-                             albedo_scale_m=0.04, tint=(0.9, 0.8, 1.0))),
-        'monitor': m(Material('monitor', 36.0, 1.2, 0.05, 0.0, albedo=0.08,
-                              albedo_texture=0.3)),
-        'computer': m(Material('computer', 31.0, 0.8, 0.06, 0.0, albedo=0.2, albedo_texture=0.3,
-                               seam_spacing_m=0.1, seam_k=1.5, seam_albedo=0.1)),
-        'radiator': m(Material('radiator', 48.0, 1.0, 0.08, 2.0, albedo=0.85,
-                               albedo_texture=0.05, seam_spacing_m=0.06, seam_k=-4.0,
-                               seam_albedo=-0.3)),
-        'window': m(Material('window', 12.0, 0.5, 0.3, 0.0, emissivity=0.85, albedo=0.25,
-                             albedo_texture=0.2, tint=(0.7, 0.8, 1.0), depth_valid=False)),
-        'person': m(Material('person', 33.0, 1.0, 0.1, 0.4, albedo=0.3, albedo_texture=0.5,
-                             tint=(0.4, 0.5, 0.8))),
+        'wall': m(
+            Material(
+                'wall',
+                21.5 + warm,
+                0.22,
+                0.07,
+                albedo=0.7,
+                albedo_texture=0.25,
+                tint=(1.0, 0.97, 0.92),
+            )
+        ),
+        'floor': m(
+            Material(
+                'floor',
+                20.0 + warm,
+                0.25,
+                0.06,
+                0.0,
+                albedo=0.35,
+                albedo_texture=0.4,
+                albedo_scale_m=0.05,
+                tint=(0.8, 0.7, 0.6),
+                seam_spacing_m=0.5,
+                seam_k=-0.4,
+                seam_albedo=-0.12,
+            )
+        ),
+        'ceiling': m(
+            Material(
+                'ceiling',
+                23.0 + warm,
+                0.2,
+                0.1,
+                albedo=0.8,
+                albedo_texture=0.1,
+                seam_spacing_m=0.6,
+                seam_k=-0.5,
+                seam_albedo=-0.2,
+            )
+        ),
+        'wood': m(
+            Material(
+                'wood',
+                21.0 + warm,
+                0.35,
+                0.04,
+                albedo=0.45,
+                albedo_texture=0.5,
+                albedo_scale_m=0.03,
+                tint=(0.9, 0.65, 0.4),
+            )
+        ),
+        'poster': m(
+            Material(
+                'poster',
+                21.7 + warm,
+                0.3,
+                0.03,
+                albedo=0.6,
+                albedo_texture=0.9,
+                albedo_scale_m=0.04,
+                tint=(0.9, 0.8, 1.0),
+            )
+        ),
+        'monitor': m(Material('monitor', 36.0, 1.2, 0.05, 0.0, albedo=0.08, albedo_texture=0.3)),
+        'computer': m(
+            Material(
+                'computer',
+                31.0,
+                0.8,
+                0.06,
+                0.0,
+                albedo=0.2,
+                albedo_texture=0.3,
+                seam_spacing_m=0.1,
+                seam_k=1.5,
+                seam_albedo=0.1,
+            )
+        ),
+        'radiator': m(
+            Material(
+                'radiator',
+                48.0,
+                1.0,
+                0.08,
+                2.0,
+                albedo=0.85,
+                albedo_texture=0.05,
+                seam_spacing_m=0.06,
+                seam_k=-4.0,
+                seam_albedo=-0.3,
+            )
+        ),
+        'window': m(
+            Material(
+                'window',
+                12.0,
+                0.5,
+                0.3,
+                0.0,
+                emissivity=0.85,
+                albedo=0.25,
+                albedo_texture=0.2,
+                tint=(0.7, 0.8, 1.0),
+                depth_valid=False,
+            )
+        ),
+        'person': m(
+            Material(
+                'person', 33.0, 1.0, 0.1, 0.4, albedo=0.3, albedo_texture=0.5, tint=(0.4, 0.5, 0.8)
+            )
+        ),
         'lamp': m(Material('lamp', 42.0, 1.5, 0.05, 0.0, albedo=1.0, albedo_texture=0.0)),
-        'pipe': m(Material('pipe', 55.0, 1.0, 0.1, 0.0, emissivity=0.9, albedo=0.7,
-                           albedo_texture=0.1)),
-        'shelf': m(Material('shelf', 21.2 + warm, 0.3, 0.05, albedo=0.5, albedo_texture=0.6,
-                            albedo_scale_m=0.05, tint=(0.6, 0.6, 0.65),
-                            seam_spacing_m=0.35, seam_k=0.6, seam_albedo=-0.2)),
-        'box': m(Material('box', 20.5 + warm, 0.4, 0.05, albedo=0.5, albedo_texture=0.5,
-                          tint=(0.75, 0.6, 0.45), seam_spacing_m=0.3, seam_k=-0.3,
-                          seam_albedo=-0.1)),
-        'foil': m(Material('foil', 21.0, 0.0, 0.1, 0.0, emissivity=0.06, albedo=0.9,
-                           albedo_texture=0.3, albedo_scale_m=0.02, depth_valid=False)),
-        'door': m(Material('door', 21.0 + warm, 0.25, 0.05, albedo=0.5, albedo_texture=0.4,
-                           albedo_scale_m=0.02, tint=(0.8, 0.6, 0.4),
-                           seam_spacing_m=0.9, seam_k=-0.8, seam_albedo=-0.2)),
-        'extinguisher': m(Material('extinguisher', 19.0, 0.2, 0.05, albedo=0.5,
-                                   albedo_texture=0.1, tint=(1.0, 0.15, 0.1))),
-        'cabinet': m(Material('cabinet', 38.0, 1.5, 0.05, 1.0, albedo=0.15,
-                              albedo_texture=0.2, seam_spacing_m=0.08, seam_k=3.0,
-                              seam_albedo=0.2)),
+        'pipe': m(
+            Material('pipe', 55.0, 1.0, 0.1, 0.0, emissivity=0.9, albedo=0.7, albedo_texture=0.1)
+        ),
+        'shelf': m(
+            Material(
+                'shelf',
+                21.2 + warm,
+                0.3,
+                0.05,
+                albedo=0.5,
+                albedo_texture=0.6,
+                albedo_scale_m=0.05,
+                tint=(0.6, 0.6, 0.65),
+                seam_spacing_m=0.35,
+                seam_k=0.6,
+                seam_albedo=-0.2,
+            )
+        ),
+        'box': m(
+            Material(
+                'box',
+                20.5 + warm,
+                0.4,
+                0.05,
+                albedo=0.5,
+                albedo_texture=0.5,
+                tint=(0.75, 0.6, 0.45),
+                seam_spacing_m=0.3,
+                seam_k=-0.3,
+                seam_albedo=-0.1,
+            )
+        ),
+        'foil': m(
+            Material(
+                'foil',
+                21.0,
+                0.0,
+                0.1,
+                0.0,
+                emissivity=0.06,
+                albedo=0.9,
+                albedo_texture=0.3,
+                albedo_scale_m=0.02,
+                depth_valid=False,
+            )
+        ),
+        'door': m(
+            Material(
+                'door',
+                21.0 + warm,
+                0.25,
+                0.05,
+                albedo=0.5,
+                albedo_texture=0.4,
+                albedo_scale_m=0.02,
+                tint=(0.8, 0.6, 0.4),
+                seam_spacing_m=0.9,
+                seam_k=-0.8,
+                seam_albedo=-0.2,
+            )
+        ),
+        'extinguisher': m(
+            Material(
+                'extinguisher',
+                19.0,
+                0.2,
+                0.05,
+                albedo=0.5,
+                albedo_texture=0.1,
+                tint=(1.0, 0.15, 0.1),
+            )
+        ),
+        'cabinet': m(
+            Material(
+                'cabinet',
+                38.0,
+                1.5,
+                0.05,
+                1.0,
+                albedo=0.15,
+                albedo_texture=0.2,
+                seam_spacing_m=0.08,
+                seam_k=3.0,
+                seam_albedo=0.2,
+            )
+        ),
     }
 
 
-def _wall_decal(scene: Scene, *, axis: int, wall: float, inward: float,
-                lo: tuple[float, float], hi: tuple[float, float], material: int) -> None:
+def _wall_decal(
+    scene: Scene,
+    *,
+    axis: int,
+    wall: float,
+    inward: float,
+    lo: tuple[float, float],
+    hi: tuple[float, float],
+    material: int,
+) -> None:
     """A flat thing on a wall (poster, foil strip, window), 1 cm proud of it."""
     scene.add_quad(axis, wall + 0.01 * np.sign(inward), lo, hi, material)
 
@@ -181,10 +363,9 @@ def _wall_decal(scene: Scene, *, axis: int, wall: float, inward: float,
 # -- scenarios ------------------------------------------------------------------------------
 
 
-def _office(scene: Scene, mats: dict[str, int], rng: np.random.Generator, *,
-            lit: bool) -> None:
+def _office(scene: Scene, mats: dict[str, int], rng: np.random.Generator, *, lit: bool) -> None:
     """A 6 m x 4.5 m office; the camera side is y < 0, the furnished wall at y = 2."""
-    j = lambda s=0.15: float(rng.uniform(-s, s))  # noqa: E731 - layout jitter
+    j = _jitter(rng)
     scene.add_box((-3.0, -2.5, 0.0), (3.0, 2.0, 2.8), mats['wall'], open_faces=('-z', '+z'))
     scene.add_quad(2, 0.0, (-3.0, -2.5), (3.0, 2.0), mats['floor'])
     scene.add_quad(2, 2.8, (-3.0, -2.5), (3.0, 2.0), mats['ceiling'])
@@ -196,25 +377,43 @@ def _office(scene: Scene, mats: dict[str, int], rng: np.random.Generator, *,
     scene.add_box((-0.75 + dx + j(0.05), 1.0, 0.0), (-0.5 + dx, 1.5, 0.45), mats['computer'])
     rx = j()
     scene.add_box((0.5 + rx, 1.86, 0.15), (1.7 + rx, 1.96, 0.75), mats['radiator'])
-    _wall_decal(scene, axis=1, wall=2.0, inward=-1, lo=(0.4 + rx, 1.0), hi=(1.8 + rx, 2.2),
-                material=mats['window'])
+    _wall_decal(
+        scene,
+        axis=1,
+        wall=2.0,
+        inward=-1,
+        lo=(0.4 + rx, 1.0),
+        hi=(1.8 + rx, 2.2),
+        material=mats['window'],
+    )
     for k in range(3):
         x0 = -2.7 + 0.9 * k + j(0.1)
         z0 = 1.3 + j(0.2)
-        _wall_decal(scene, axis=1, wall=2.0, inward=-1, lo=(x0, z0),
-                    hi=(x0 + 0.6, z0 + 0.8), material=mats['poster'])
+        _wall_decal(
+            scene,
+            axis=1,
+            wall=2.0,
+            inward=-1,
+            lo=(x0, z0),
+            hi=(x0 + 0.6, z0 + 0.8),
+            material=mats['poster'],
+        )
     sx = j()
     scene.add_box((2.0 + sx, 1.4, 0.0), (2.9, 1.95, 1.9), mats['shelf'])
     for k in range(3):
-        scene.add_box((2.05 + sx + 0.25 * k, 1.3, 0.8 + 0.4 * k),
-                      (2.25 + sx + 0.25 * k, 1.4, 1.05 + 0.4 * k), mats['box'])
+        scene.add_box(
+            (2.05 + sx + 0.25 * k, 1.3, 0.8 + 0.4 * k),
+            (2.25 + sx + 0.25 * k, 1.4, 1.05 + 0.4 * k),
+            mats['box'],
+        )
     px, py = 1.6 + j(0.3), 0.3 + j(0.2)
     scene.add_box((px, py, 0.0), (px + 0.4, py + 0.25, 1.05), mats['person'])
     scene.add_box((px + 0.05, py + 0.02, 1.05), (px + 0.35, py + 0.23, 1.55), mats['person'])
     scene.add_box((px + 0.12, py + 0.05, 1.55), (px + 0.28, py + 0.2, 1.75), mats['person'])
     scene.add_box((-2.9, -0.5 + j(), 0.0), (-2.4, 0.3, 0.8), mats['box'])
-    _wall_decal(scene, axis=0, wall=-3.0, inward=1, lo=(-1.8, 0.0), hi=(-0.9, 2.1),
-                material=mats['door'])
+    _wall_decal(
+        scene, axis=0, wall=-3.0, inward=1, lo=(-1.8, 0.0), hi=(-0.9, 2.1), material=mats['door']
+    )
     for lx in (-1.5, 1.5):
         for ly in (-1.0, 1.0):
             scene.add_quad(2, 2.79, (lx - 0.3, ly - 0.3), (lx + 0.3, ly + 0.3), mats['lamp'])
@@ -222,8 +421,9 @@ def _office(scene: Scene, mats: dict[str, int], rng: np.random.Generator, *,
                 scene.lamps.append(Lamp((lx, ly, 2.7), 1.2))
 
 
-def bright_line(rng: np.random.Generator, thermal_size: tuple[int, int],
-                color_size: tuple[int, int]) -> Scenario:
+def bright_line(
+    rng: np.random.Generator, thermal_size: tuple[int, int], color_size: tuple[int, int]
+) -> Scenario:
     """The lit office, the rig carried along a 1.4 m line and back, facing the desk wall."""
     scene = Scene(ambient=0.4, reflected_c=16.0)
     _office(scene, _office_materials(scene), rng, lit=True)
@@ -238,12 +438,19 @@ def bright_line(rng: np.random.Generator, thermal_size: tuple[int, int],
         yaw = np.pi / 2 - np.radians(10) * np.sin(phase + 0.4) + r[0]
         return _pose(pos, yaw, np.radians(6) + r[1], r[2])
 
-    return Scenario('bright_line', scene, make_rig(thermal_size, color_size, rng), motion,
-                    20.0, 'lit office, handheld line back and forth')
+    return Scenario(
+        'bright_line',
+        scene,
+        make_rig(thermal_size, color_size, rng),
+        motion,
+        20.0,
+        'lit office, handheld line back and forth',
+    )
 
 
-def dark_circle(rng: np.random.Generator, thermal_size: tuple[int, int],
-                color_size: tuple[int, int]) -> Scenario:
+def dark_circle(
+    rng: np.random.Generator, thermal_size: tuple[int, int], color_size: tuple[int, int]
+) -> Scenario:
     """The office with the lights off, the rig carried in a circle of 0.35 m radius."""
     scene = Scene(ambient=0.003, reflected_c=15.0)
     mats = _office_materials(scene, warm=-0.5)
@@ -264,8 +471,14 @@ def dark_circle(rng: np.random.Generator, thermal_size: tuple[int, int],
         yaw = np.pi / 2 + np.radians(12) * np.sin(phase) + r[0]
         return _pose(pos + shake_p(t), yaw, np.radians(5) + r[1], r[2])
 
-    return Scenario('dark_circle', scene, make_rig(thermal_size, color_size, rng), motion,
-                    20.0, 'dark office, handheld circle, features on one side')
+    return Scenario(
+        'dark_circle',
+        scene,
+        make_rig(thermal_size, color_size, rng),
+        motion,
+        20.0,
+        'dark office, handheld circle, features on one side',
+    )
 
 
 def _corridor_path(rng: np.random.Generator) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -293,8 +506,9 @@ def _corridor_path(rng: np.random.Generator) -> tuple[FloatArray, FloatArray, Fl
     return path, length, heading
 
 
-def uav_corridor(rng: np.random.Generator, thermal_size: tuple[int, int],
-                 color_size: tuple[int, int]) -> Scenario:
+def uav_corridor(
+    rng: np.random.Generator, thermal_size: tuple[int, int], color_size: tuple[int, int]
+) -> Scenario:
     """Three corridors in a U (dark, partly lit, dark) flown through by a UAV."""
     scene = Scene(ambient=0.003, reflected_c=9.0)
     mats = _office_materials(scene)
@@ -312,25 +526,48 @@ def uav_corridor(rng: np.random.Generator, thermal_size: tuple[int, int],
     add(1, 1.0, (-1.0, 0.0), (3.0, h), wall)
     add(0, 3.0, (1.0, 0.0), (3.0, h), wall)
     add(1, 3.0, (-1.0, 0.0), (3.0, h), wall)
-    j = lambda s=0.15: float(rng.uniform(-s, s))  # noqa: E731 - layout jitter
+    j = _jitter(rng)
     # Corridor A (dark): radiator, doors, foil strips, boxes.
     rx = 1.5 + j(0.3)
     scene.add_box((rx, -0.98, 0.15), (rx + 1.0, -0.9, 0.7), mats['radiator'])
-    _wall_decal(scene, axis=1, wall=1.0, inward=-1, lo=(0.2 + j(), 0.0), hi=(1.1, 2.1),
-                material=mats['door'])
+    _wall_decal(
+        scene,
+        axis=1,
+        wall=1.0,
+        inward=-1,
+        lo=(0.2 + j(), 0.0),
+        hi=(1.1, 2.1),
+        material=mats['door'],
+    )
     for x0 in (0.8 + j(), 2.9 + j()):
-        _wall_decal(scene, axis=1, wall=-1.0, inward=1, lo=(x0, 0.6), hi=(x0 + 0.2, 2.2),
-                    material=mats['foil'])
+        _wall_decal(
+            scene,
+            axis=1,
+            wall=-1.0,
+            inward=1,
+            lo=(x0, 0.6),
+            hi=(x0 + 0.2, 2.2),
+            material=mats['foil'],
+        )
     scene.add_box((3.3 + j(0.1), 0.5, 0.0), (3.8, 0.95, 0.5), mats['box'])
-    _wall_decal(scene, axis=1, wall=-1.0, inward=1, lo=(-0.6, 1.0), hi=(0.2, 1.8),
-                material=mats['poster'])
+    _wall_decal(
+        scene, axis=1, wall=-1.0, inward=1, lo=(-0.6, 1.0), hi=(0.2, 1.8), material=mats['poster']
+    )
     # Corridor B (mixed light): server cabinet, extinguisher, foil, lamps (one broken).
     scene.add_box((4.5, 0.6 + j(), 0.0), (4.98, 1.4, 1.9), mats['cabinet'])
     scene.add_box((4.85, 2.3 + j(), 0.3), (4.98, 2.45, 0.85), mats['extinguisher'])
-    _wall_decal(scene, axis=0, wall=3.0, inward=1, lo=(1.4 + j(), 0.5), hi=(1.6, 2.3),
-                material=mats['foil'])
-    _wall_decal(scene, axis=0, wall=5.0, inward=-1, lo=(3.0 + j(), 0.0), hi=(3.9, 2.1),
-                material=mats['door'])
+    _wall_decal(
+        scene, axis=0, wall=3.0, inward=1, lo=(1.4 + j(), 0.5), hi=(1.6, 2.3), material=mats['foil']
+    )
+    _wall_decal(
+        scene,
+        axis=0,
+        wall=5.0,
+        inward=-1,
+        lo=(3.0 + j(), 0.0),
+        hi=(3.9, 2.1),
+        material=mats['door'],
+    )
     for ly, power in ((0.0, 0.9), (2.0, 0.0), (3.8, 1.1)):
         add(2, h - 0.01, (3.7, ly - 0.25), (4.3, ly + 0.25), mats['lamp'])
         if power > 0:
@@ -338,10 +575,18 @@ def uav_corridor(rng: np.random.Generator, thermal_size: tuple[int, int],
     # Corridor C (dark): a hot pipe along the ceiling, shelves, foil, poster.
     scene.add_box((-1.0, 4.7, 2.3), (5.0, 4.8, 2.4), mats['pipe'])
     scene.add_box((1.2 + j(), 4.55, 0.0), (2.4, 4.98, 1.6), mats['shelf'])
-    _wall_decal(scene, axis=1, wall=3.0, inward=1, lo=(2.2 + j(), 0.4), hi=(2.4, 2.2),
-                material=mats['foil'])
-    _wall_decal(scene, axis=1, wall=3.0, inward=1, lo=(0.0 + j(), 1.0), hi=(0.8, 1.7),
-                material=mats['poster'])
+    _wall_decal(
+        scene, axis=1, wall=3.0, inward=1, lo=(2.2 + j(), 0.4), hi=(2.4, 2.2), material=mats['foil']
+    )
+    _wall_decal(
+        scene,
+        axis=1,
+        wall=3.0,
+        inward=1,
+        lo=(0.0 + j(), 1.0),
+        hi=(0.8, 1.7),
+        material=mats['poster'],
+    )
     path, length, heading = _corridor_path(rng)
     hover = Wobble(rng, 3, 0.015, (0.8, 3.0))
     attitude = Wobble(rng, 3, np.radians(1.5), (0.8, 3.0))
@@ -359,9 +604,14 @@ def uav_corridor(rng: np.random.Generator, thermal_size: tuple[int, int],
         pos = np.array([xy[0], xy[1], 1.2]) + hover(t)
         return _pose(pos, yaw + a[0], np.radians(3) * moving + a[1], a[2])
 
-    return Scenario('uav_corridor', scene,
-                    make_rig(thermal_size, color_size, rng, tilt_deg=8.0), motion, 20.0,
-                    'three corridors (dark, mixed, dark), foil and hot objects, UAV flight')
+    return Scenario(
+        'uav_corridor',
+        scene,
+        make_rig(thermal_size, color_size, rng, tilt_deg=8.0),
+        motion,
+        20.0,
+        'three corridors (dark, mixed, dark), foil and hot objects, UAV flight',
+    )
 
 
 SCENARIOS: dict[str, Callable[[np.random.Generator, tuple[int, int], tuple[int, int]], Scenario]]

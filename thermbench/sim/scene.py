@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from thermbench.geometry import FloatArray, Intrinsics
+from thermbench.geometry import FloatArray, Intrinsics, invert
 
 F32 = npt.NDArray[np.float32]
 
@@ -108,13 +108,25 @@ class Scene:
         self.materials.append(mat)
         return len(self.materials) - 1
 
-    def add_quad(self, axis: int, offset: float, lo: tuple[float, float],
-                 hi: tuple[float, float], material: int) -> None:
+    def add_quad(
+        self,
+        axis: int,
+        offset: float,
+        lo: tuple[float, float],
+        hi: tuple[float, float],
+        material: int,
+    ) -> None:
         """Add one rectangle (see ``Quad``)."""
         self.quads.append(Quad(axis, float(offset), lo, hi, material))
 
-    def add_box(self, lo: tuple[float, float, float], hi: tuple[float, float, float],
-                material: int, *, open_faces: tuple[str, ...] = ()) -> None:
+    def add_box(
+        self,
+        lo: tuple[float, float, float],
+        hi: tuple[float, float, float],
+        material: int,
+        *,
+        open_faces: tuple[str, ...] = (),
+    ) -> None:
         """Add the six faces of an axis-aligned box (a room is a box seen from inside).
 
         ``open_faces`` leaves faces out: ``-x +x -y +y -z +z``.
@@ -207,7 +219,7 @@ def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
     best = np.full(shape, np.inf, dtype=np.float32)
     material = np.full(shape, -1, dtype=np.int16)
     axis_hit = np.zeros(shape, dtype=np.int8)
-    t_cam_world = np.linalg.inv(t_world_cam)
+    t_cam_world = invert(t_world_cam)
     with np.errstate(divide='ignore', invalid='ignore'):
         for quad in scene.quads:
             win = _window(quad, t_cam_world, camera)
@@ -221,9 +233,12 @@ def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
             pc = origin[c] + t * d[..., c]
             sub_best = best[win]
             hit = (
-                (t > 1e-3) & (t < sub_best)
-                & (pb >= quad.lo[0]) & (pb <= quad.hi[0])
-                & (pc >= quad.lo[1]) & (pc <= quad.hi[1])
+                (t > 1e-3)
+                & (t < sub_best)
+                & (pb >= quad.lo[0])
+                & (pb <= quad.hi[0])
+                & (pc >= quad.lo[1])
+                & (pc <= quad.hi[1])
             )
             sub_best[hit] = t[hit]
             material[win][hit] = quad.material

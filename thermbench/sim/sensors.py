@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from thermbench.sim.scene import Hits, Scene
-from thermbench.sim.texture import fbm, seams
+from thermbench.sim.texture import fbm
 
 F32 = npt.NDArray[np.float32]
 U16 = npt.NDArray[np.uint16]
@@ -82,7 +82,8 @@ def albedo_rgb(scene: Scene, hits: Hits) -> F32:
         scene, hits, 'seam_albedo', 0.0
     )
     tints = np.array([m.tint for m in scene.materials] + [(0.0, 0.0, 0.0)], dtype=np.float32)
-    return np.clip(alb[..., None] * tints[hits.material], 0.0, 1.0).astype(np.float32)
+    out: F32 = np.clip(alb[..., None] * tints[hits.material], 0.0, 1.0).astype(np.float32)
+    return out
 
 
 def illuminance(scene: Scene, hits: Hits) -> F32:
@@ -167,8 +168,9 @@ class ThermalSensor:
             (self.width / 2) ** 2 + (self.height / 2) ** 2
         )
         self._r2 = r2.astype(np.float32)
-        self._gain = (m.counts_per_k * (1 - m.vignetting * r2)
-                      * (1 + 0.003 * rng.standard_normal(r2.shape))).astype(np.float32)
+        self._gain = (
+            m.counts_per_k * (1 - m.vignetting * r2) * (1 + 0.003 * rng.standard_normal(r2.shape))
+        ).astype(np.float32)
         self._fpn = self._fixed_pattern(rng)
         self._power_on_s = float(rng.uniform(20.0, 90.0))  # camera on before recording
         self._cam_at_ffc = self.camera_temperature(0.0)
@@ -222,7 +224,7 @@ class ThermalSensor:
             + self._fpn
             + np.float32(m.temporal_noise) * rng.standard_normal(scene.shape, dtype=np.float32)
         )
-        frame = np.clip(np.rint(counts), 0, 65535).astype(np.uint16)
+        frame: U16 = np.clip(np.rint(counts), 0, 65535).astype(np.uint16)
         self._frozen = frame
         return frame
 
@@ -249,15 +251,17 @@ class ColorSensor:
         want = float(np.clip(target, 0.05, self.max_gain))
         self._gain = want if self._gain is None else 0.8 * self._gain + 0.2 * want
         electrons = np.clip(signal, 0, 4) * np.float32(self.full_well_e / self.max_gain)
-        noisy = electrons + np.sqrt(electrons) * self.rng.standard_normal(
-            electrons.shape, dtype=np.float32
-        ) + np.float32(self.read_noise_e) * self.rng.standard_normal(
-            electrons.shape, dtype=np.float32
+        noisy = (
+            electrons
+            + np.sqrt(electrons) * self.rng.standard_normal(electrons.shape, dtype=np.float32)
+            + np.float32(self.read_noise_e)
+            * self.rng.standard_normal(electrons.shape, dtype=np.float32)
         )
         linear = noisy * np.float32(self._gain * self.max_gain / self.full_well_e)
         # The black-level clamp: what is darker than the sensor's pedestal reads 0.
         linear = np.clip(linear - np.float32(self.black_level), 0, 1)
-        return np.rint(255 * linear ** np.float32(1 / 2.2)).astype(np.uint8)
+        rgb: npt.NDArray[np.uint8] = np.rint(255 * linear ** np.float32(1 / 2.2)).astype(np.uint8)
+        return rgb
 
 
 @dataclass
@@ -290,8 +294,9 @@ class DepthSensor:
         zf = np.where(valid, z, 1.0).astype(np.float32)
         fb = np.float32(self.stereo_fx * self.baseline_m)
         # Stereo matching errors are correlated over the matching window.
-        noise = cv2.GaussianBlur(self.rng.standard_normal(zf.shape).astype(np.float32),
-                                 (0, 0), 1.0) * np.float32(3.5)
+        noise = cv2.GaussianBlur(
+            self.rng.standard_normal(zf.shape).astype(np.float32), (0, 0), 1.0
+        ) * np.float32(3.5)
         disparity = fb / zf + np.float32(self.subpixel) * noise
         step = np.float32(self.disparity_step)
         disparity = np.maximum(np.rint(disparity / step) * step, step)
@@ -304,12 +309,10 @@ class DepthSensor:
         )
         # Sobel is 8x the per-pixel step: a step of over 10 % of the range is an edge.
         valid &= grad < np.float32(0.8) * zv
-        blobs = cv2.GaussianBlur(
-            self.rng.standard_normal(zf.shape).astype(np.float32), (0, 0), 2.5
-        )
+        blobs = cv2.GaussianBlur(self.rng.standard_normal(zf.shape).astype(np.float32), (0, 0), 2.5)
         valid &= blobs < np.quantile(blobs, 1 - self.hole_fraction)
         # The left band that only one of the two imagers sees (RealSense's invalid band).
-        band = int(round(self.fx * self.baseline_m / self.max_range_m))
+        band = round(self.fx * self.baseline_m / self.max_range_m)
         valid[:, :band] = False
         mm = np.where(valid, np.rint(measured * 1000), 0)
         return np.clip(mm, 0, 65535).astype(np.uint16)

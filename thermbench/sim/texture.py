@@ -16,7 +16,9 @@ _M2 = np.uint32(0x165667B1)
 _M3 = np.uint32(0x9E3779B1)
 
 
-def _hash(ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: npt.NDArray[np.uint32]) -> F32:
+def _hash(
+    ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: npt.NDArray[np.uint32]
+) -> F32:
     """A uniform value in [0, 1) for each lattice point (integer avalanche hash)."""
     with np.errstate(over='ignore'):
         h = ix.astype(np.uint32) * _M1 ^ iy.astype(np.uint32) * _M2 ^ seed * _M3
@@ -25,7 +27,8 @@ def _hash(ix: npt.NDArray[np.int64], iy: npt.NDArray[np.int64], seed: npt.NDArra
         h ^= h >> np.uint32(13)
         h *= np.uint32(0xC2B2AE35)
         h ^= h >> np.uint32(16)
-    return (h >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 24))
+    out: F32 = (h >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 24))
+    return out
 
 
 def value_noise(u: F32, v: F32, seed: npt.NDArray[np.uint32]) -> F32:
@@ -55,10 +58,3 @@ def fbm(u: F32, v: F32, seed: npt.NDArray[np.uint32], *, octaves: int = 4) -> F3
         amp *= 0.5
         freq *= 2.0
     return total / np.float32(norm)
-
-
-def seams(coord: F32, spacing: float, width: float) -> F32:
-    """1 on joints every ``spacing`` metres (of ``width`` metres), 0 elsewhere, smooth edges."""
-    phase = np.abs((coord / np.float32(spacing)) - np.round(coord / np.float32(spacing)))
-    dist = phase * np.float32(spacing)
-    return np.clip(1.0 - dist / np.float32(width), 0.0, 1.0).astype(np.float32)
