@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 import shutil
+import sqlite3
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from thermbench.errors import BagError, InputError
 from thermbench.geometry import Intrinsics, pose_matrix
 from thermbench.io.bags import TopicInfo, open_bag
 from thermbench.io.bagwrite import BagWriter, Transform, bag_path
-from thermbench.io.messages import decode_image
+from thermbench.io.messages import decode_image, pose_stamped_to_matrix
 
 FORMATS = ('ros1', 'ros2', 'mcap')
 N = 8
@@ -450,3 +451,19 @@ def test_salvage_of_an_intact_mcap_reads_everything_and_notes_nothing(big_mcap: 
 def test_salvage_opens_other_formats_normally(sample_bags: dict[str, Path]) -> None:
     assert read_everything(sample_bags['ros1'], salvage=True) == 1 + N * 6
     assert read_everything(sample_bags['ros2'], salvage=True) == 1 + N * 6
+
+
+def test_ros2_bag_without_embedded_definitions_is_read_with_the_humble_types(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / 'old'
+    with BagWriter(path, fmt='ros2') as w:
+        w.write_pose('/mocap/pose', stamp_ns=T0, log_ns=T0, frame_id='world', pose=np.eye(4))
+    db3 = path / 'old.db3'
+    # Bags from early ROS2 releases carry no message definitions at all.
+    with sqlite3.connect(db3) as db:
+        db.execute('DELETE FROM message_definitions')
+    db.close()
+    with open_bag(db3) as bag:
+        [(_, _, msg)] = list(bag.messages())
+    assert pose_stamped_to_matrix(msg).tolist() == np.eye(4).tolist()

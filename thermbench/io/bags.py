@@ -440,7 +440,7 @@ def _identify(path: Path) -> tuple[BagFormat, Path]:
         raise BagError(msg)
     if path.is_dir():
         return _identify_directory(path)
-    fmt = _SUFFIX_FORMAT.get(path.suffix.lower())
+    fmt = _SUFFIX_FORMAT.get(path.suffix)
     if fmt is None:
         msg = f'{path.name}: not a bag (suffix {path.suffix or "none"!r}); {_FOREIGN}'
         raise BagError(msg)
