@@ -418,3 +418,17 @@ class StaticTransforms:
             f'{known}. Record the extrinsics in /tf_static or pass them explicitly'
         )
         raise InputError(msg)
+
+    def root(self, frame: str) -> str:
+        """The top of the tree ``frame`` hangs from (itself if it has no parent).
+
+        For a rig, that is the body frame a motion-capture system tracks.
+        """
+        current = _frame(frame)
+        seen = {current}
+        while current in self._parent:
+            current = self._parent[current][0]
+            if current in seen:  # a cycle in a broken tf tree: stop where it loops
+                break
+            seen.add(current)
+        return current
