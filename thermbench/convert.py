@@ -1,0 +1,452 @@
+"""The convert stage: a recorded bag to a TUM RGB-D sequence ORB-SLAM3 can run on.
+
+Reads the bag once in time order: thermal frames (the master clock) are checked for FFC
+freezes, refined to 8 bit and paired with the nearest depth frame, which is re-projected
+into the thermal camera; ground truth (mocap, odometry or tf poses) is moved into the
+thermal optical frame through tf_static. Everything streams: a handful of frames are held
+at any time, PNGs are encoded on a small thread pool, and the sequence directory only
+appears, complete, at the end (see ``thermbench.io.tum.SequenceWriter``).
+
+The CLI (``thermbench convert bag``) and the pipeline layer both call ``convert_bag``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from thermbench import __version__
+from thermbench.depth.register import register_depth
+from thermbench.errors import InputError
+from thermbench.geometry import matrix_to_pose
+from thermbench.io.bags import Bag, open_bag
+from thermbench.io.calibration import read_extrinsics, read_intrinsics
+from thermbench.io.messages import (
+    POSE_TYPES,
+    StaticTransforms,
+    camera_info_to_intrinsics,
+    decode_image,
+    image_encoding,
+    pose_message_to_matrix,
+    stamp_ns,
+)
+from thermbench.io.topics import TopicChoice, choose_topics
+from thermbench.io.tum import SequenceWriter
+from thermbench.progress import progress
+from thermbench.slam.settings import orbslam3_settings
+from thermbench.sync import Pair, StreamAssociator
+from thermbench.thermal.colormap import apply_colormap
+from thermbench.thermal.nuc import NucDetector
+from thermbench.thermal.refine import DEFAULT_REFINE, parse_refiner
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    from thermbench.geometry import FloatArray, Intrinsics
+
+log = logging.getLogger(__name__)
+
+DepthSource = Literal['sensor', 'none']
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    """How to convert a bag (every field has the CLI flag of the same name).
+
+    Attributes:
+        thermal_topic: Thermal image topic; None picks it automatically.
+        depth_topic: Depth image topic; None picks it automatically.
+        gt_topic: Ground-truth topic; None picks it, ``none`` leaves it out.
+        gt_frame: The frame a PoseStamped ground truth describes; None takes the root of
+            the tf_static tree the thermal camera hangs from (the mocap body).
+        stamp: ``header`` (the message's header stamp) or ``bag`` (receive time).
+        start_s: Skip what comes before this many seconds from the bag's start.
+        end_s: Stop this many seconds from the bag's start.
+        every: Keep every N-th thermal frame.
+        max_dt: Largest thermal-depth stamp difference of a pair (seconds).
+        refine: Refiner chain (``thermbench.thermal.refine``).
+        colormap: Colour-map the refined image (e.g. ``inferno``); None keeps it gray.
+        depth: ``sensor`` (re-projected RGB-D depth) or ``none``.
+        depth_factor: Depth PNG value per metre.
+        intrinsics: ROS camera_calibration YAML for the thermal camera (overrides
+            camera_info).
+        extrinsics: ``T_thermal_depth`` (YAML/JSON), overriding tf_static.
+        keep_raw: Also write the 16-bit raw frames (``thermal_raw/``).
+        salvage: Read a truncated MCAP up to the break.
+        workers: PNG encoding threads.
+
+    """
+
+    thermal_topic: str | None = None
+    depth_topic: str | None = None
+    gt_topic: str | None = None
+    gt_frame: str | None = None
+    stamp: Literal['header', 'bag'] = 'header'
+    start_s: float | None = None
+    end_s: float | None = None
+    every: int = 1
+    max_dt: float = 0.02
+    refine: str = DEFAULT_REFINE
+    colormap: str | None = None
+    depth: DepthSource = 'sensor'
+    depth_factor: float = 5000.0
+    intrinsics: Path | None = None
+    extrinsics: Path | None = None
+    keep_raw: bool = False
+    salvage: bool = False
+    workers: int = 2
+
+
+@dataclass
+class ConvertReport:
+    """What a conversion read, wrote and dropped (also written as ``thermbench.json``)."""
+
+    sequence: str
+    bag: str
+    topics: dict[str, str | None]
+    frames_written: int = 0
+    thermal_frames: int = 0
+    depth_frames: int = 0
+    dropped: dict[str, int] = field(default_factory=dict)
+    nuc_events: list[dict[str, float]] = field(default_factory=list)
+    groundtruth_poses: int = 0
+    span_s: tuple[float, float] | None = None
+    wall_s: float = 0.0
+    salvage: str | None = None
+
+
+def convert_bag(bag_path: Path, out: Path, options: ConvertOptions | None = None, *,
+                force: bool = False) -> ConvertReport:
+    """Convert ``bag_path`` into the TUM RGB-D sequence directory ``out``.
+
+    Returns:
+        What was converted.
+
+    Raises:
+        InputError: Unusable bag, topic, option or calibration; ``out`` exists without
+            ``force``; nothing left to write.
+        BagError: The bag is missing, damaged or not a bag.
+
+    """
+    opts = options or ConvertOptions()
+    _check_options(opts)
+    started = time.perf_counter()
+    refiner = parse_refiner(opts.refine)
+    if opts.colormap:
+        apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)  # fail before reading
+    with open_bag(bag_path, salvage=opts.salvage) as bag:
+        choice = choose_topics(
+            bag.topics,
+            thermal=opts.thermal_topic,
+            depth='none' if opts.depth == 'none' else opts.depth_topic,
+            rgb='none',
+            gt=opts.gt_topic,
+            required=('thermal', 'depth') if opts.depth == 'sensor' else ('thermal',),
+        )
+        assert choice.thermal is not None
+        thermal_cam = _thermal_intrinsics(bag, choice, opts)
+        tf = bag.static_transforms(choice.tf_static) if choice.tf_static else StaticTransforms()
+        depth_cam, t_thermal_depth = _depth_geometry(bag, choice, opts, tf)
+        window = _window(bag, opts)
+        report = ConvertReport(
+            sequence=str(out), bag=str(bag_path),
+            topics={'thermal': choice.thermal, 'thermal_info': choice.thermal_info,
+                    'depth': choice.depth, 'depth_info': choice.depth_info,
+                    'groundtruth': choice.gt, 'tf_static': choice.tf_static},
+            salvage=bag.salvage_note,
+        )
+        gt = _groundtruth(bag, choice, opts, tf, window) if choice.gt else None
+
+        nuc = NucDetector()
+        assoc: StreamAssociator[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]],
+                                npt.NDArray[np.float32]] = StreamAssociator(max_dt=opts.max_dt)
+        dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
+        stamps: list[float] = []
+        with SequenceWriter(out, force=force, depth_factor=opts.depth_factor,
+                            keep_raw=opts.keep_raw, workers=opts.workers) as seq:
+
+            def emit(pairs: list[Pair[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]],
+                                      npt.NDArray[np.float32]]]) -> None:
+                for pair in pairs:
+                    raw, image = pair.item
+                    if opts.depth == 'sensor' and pair.other is None:
+                        dropped['no_depth'] += 1
+                        continue
+                    depth = None
+                    if pair.other is not None and depth_cam is not None:
+                        depth = register_depth(pair.other, source=depth_cam, target=thermal_cam,
+                                               t_target_source=t_thermal_depth)
+                    seq.add(pair.stamp_s, image, depth, raw if opts.keep_raw else None)
+                    stamps.append(pair.stamp_s)
+
+            topics = [choice.thermal] + ([choice.depth] if choice.depth else [])
+            total = bag.topics[choice.thermal].count + (
+                bag.topics[choice.depth].count if choice.depth else 0)
+            thermal_index = 0
+            for topic, recv_ns, msg in progress(
+                bag.messages(topics, start_ns=window[0], end_ns=window[1]), total=total,
+                desc=f'convert {bag_path.name}',
+            ):
+                t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
+                if topic == choice.thermal:
+                    report.thermal_frames += 1
+                    raw = decode_image(msg, topic=topic)
+                    _check_thermal(raw, topic, thermal_cam)
+                    status = nuc.update(raw, t)
+                    if status.event is not None:
+                        refiner.reset()  # the offset jumped: re-acquire the range now
+                    if status.frozen:
+                        dropped['ffc_frozen'] += 1
+                        continue
+                    gray = refiner(raw)
+                    thermal_index += 1
+                    if (thermal_index - 1) % opts.every:
+                        dropped['every'] += 1
+                        continue
+                    image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
+                    emit(assoc.push_master(t, (raw, image)))
+                else:
+                    report.depth_frames += 1
+                    emit(assoc.push_other(t, _depth_metres(msg, topic)))
+            emit(assoc.finish())
+            if not stamps:
+                msg = (f'{bag_path}: no thermal frame could be written ({_why_empty(report, dropped)})')
+                raise InputError(msg)
+            report.frames_written = len(stamps)
+            report.span_s = (stamps[0], stamps[-1])
+            report.nuc_events = [asdict(e) for e in nuc.events]
+            dropped['depth_unmatched'] = assoc.stats.other_unmatched
+            dropped['duplicates'] = assoc.stats.duplicates
+            dropped['out_of_order'] = assoc.stats.out_of_order
+            report.dropped = dropped
+            if gt is not None:
+                report.groundtruth_poses = _write_groundtruth(seq, gt, stamps, choice)
+            fps = _frame_rate(stamps)
+            seq.write_text('orbslam3.yaml', orbslam3_settings(
+                thermal_cam, fps=fps, depth_factor=opts.depth_factor,
+                rgb=False))
+            report.wall_s = time.perf_counter() - started
+            seq.write_json('thermbench.json', _provenance(report, opts, thermal_cam, fps))
+    log.info('converted %s: %d frames', bag_path, report.frames_written)
+    return report
+
+
+# -- pieces ---------------------------------------------------------------------------------
+
+
+def _check_options(opts: ConvertOptions) -> None:
+    if opts.every < 1:
+        msg = f'--every must be 1 or more, got {opts.every}'
+        raise InputError(msg)
+    if not opts.max_dt > 0:
+        msg = f'--max-dt must be a positive number of seconds, got {opts.max_dt}'
+        raise InputError(msg)
+    if not opts.depth_factor > 0:
+        msg = f'--depth-factor must be positive, got {opts.depth_factor}'
+        raise InputError(msg)
+    if opts.depth not in ('sensor', 'none'):
+        msg = f'--depth {opts.depth!r}: choose sensor or none'
+        raise InputError(msg)
+    if opts.stamp not in ('header', 'bag'):
+        msg = f'--stamp {opts.stamp!r}: choose header or bag'
+        raise InputError(msg)
+    for name, value in (('--start', opts.start_s), ('--end', opts.end_s)):
+        if value is not None and not (value >= 0):
+            msg = f'{name} must be seconds from the bag start (0 or more), got {value}'
+            raise InputError(msg)
+    if opts.start_s is not None and opts.end_s is not None and opts.end_s <= opts.start_s:
+        msg = f'--end {opts.end_s} must come after --start {opts.start_s}'
+        raise InputError(msg)
+
+
+def _window(bag: Bag, opts: ConvertOptions) -> tuple[int | None, int | None]:
+    start = bag.start_ns or 0
+    lo = None if opts.start_s is None else start + round(opts.start_s * 1e9)
+    hi = None if opts.end_s is None else start + round(opts.end_s * 1e9)
+    return lo, hi
+
+
+def _first_message(bag: Bag, topic: str) -> Any:
+    for _, _, msg in bag.messages([topic]):
+        return msg
+    return None
+
+
+def _thermal_intrinsics(bag: Bag, choice: TopicChoice, opts: ConvertOptions) -> Intrinsics:
+    if opts.intrinsics is not None:
+        cam = read_intrinsics(opts.intrinsics)
+    elif choice.thermal_info is not None:
+        cam = camera_info_to_intrinsics(_first_message(bag, choice.thermal_info),
+                                        topic=choice.thermal_info)
+    else:
+        msg = (f'thermal topic {choice.thermal} has no camera_info beside it; pass '
+               '--intrinsics FILE (a ROS camera_calibration YAML)')
+        raise InputError(msg)
+    info = bag.topics[str(choice.thermal)]
+    if info.width is not None and (info.width, info.height) != (cam.width, cam.height):
+        msg = (f'thermal images on {choice.thermal} are {info.width}x{info.height} but the '
+               f'intrinsics say {cam.width}x{cam.height}; pass matching --intrinsics')
+        raise InputError(msg)
+    return cam
+
+
+def _depth_geometry(bag: Bag, choice: TopicChoice, opts: ConvertOptions,
+                    tf: StaticTransforms) -> tuple[Intrinsics | None, FloatArray]:
+    if opts.depth == 'none' or choice.depth is None:
+        return None, np.eye(4)
+    if choice.depth_info is None:
+        msg = f'depth topic {choice.depth} has no camera_info beside it; record it too'
+        raise InputError(msg)
+    depth_cam = camera_info_to_intrinsics(_first_message(bag, choice.depth_info),
+                                          topic=choice.depth_info)
+    if opts.extrinsics is not None:
+        return depth_cam, read_extrinsics(opts.extrinsics)
+    thermal_frame = bag.topics[str(choice.thermal)].frame_id or ''
+    depth_frame = bag.topics[choice.depth].frame_id or ''
+    if thermal_frame == depth_frame:
+        return depth_cam, np.eye(4)
+    try:
+        return depth_cam, tf.lookup(target=thermal_frame, source=depth_frame)
+    except InputError as err:
+        msg = (f'no transform from the depth frame {depth_frame!r} to the thermal frame '
+               f'{thermal_frame!r} in tf_static ({err}); pass --extrinsics FILE')
+        raise InputError(msg) from None
+
+
+def _check_thermal(raw: npt.NDArray[Any], topic: str, cam: Intrinsics) -> None:
+    if raw.ndim != 2:
+        msg = f'thermal topic {topic} carries colour images; thermbench needs mono16 or mono8'
+        raise InputError(msg)
+    if raw.shape != (cam.height, cam.width):
+        msg = (f'a thermal frame on {topic} is {raw.shape[1]}x{raw.shape[0]}, the camera '
+               f'{cam.width}x{cam.height}; the stream changed size')
+        raise InputError(msg)
+
+
+def _depth_metres(msg: Any, topic: str) -> npt.NDArray[np.float32]:
+    encoding = image_encoding(msg)
+    depth = decode_image(msg, topic=topic)
+    if depth.ndim != 2:
+        msg_ = f'depth topic {topic} has encoding {encoding}; expected 16UC1 (mm) or 32FC1 (m)'
+        raise InputError(msg_)
+    if depth.dtype == np.uint16:
+        metres = depth.astype(np.float32) * np.float32(0.001)
+    else:
+        metres = depth.astype(np.float32)
+        # REP 118: NaN and infinities mean "no return", not an error.
+        metres[~np.isfinite(metres)] = 0.0
+        if np.any(metres < 0):
+            msg_ = (f'depth topic {topic} holds negative depth (min {metres.min():.3f} m); '
+                    'depth must be metres in front of the camera')
+            raise InputError(msg_)
+    return metres
+
+
+@dataclass
+class _Groundtruth:
+    stamps_s: FloatArray
+    poses: list[FloatArray]
+
+
+def _groundtruth(bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: StaticTransforms,
+                 window: tuple[int | None, int | None]) -> _Groundtruth:
+    """Ground-truth poses of the thermal optical frame in the world (camera-to-world)."""
+    topic = str(choice.gt)
+    msgtype = bag.topics[topic].msgtype
+    thermal_frame = bag.topics[str(choice.thermal)].frame_id or ''
+    stamps: list[float] = []
+    poses: list[FloatArray] = []
+    if msgtype not in POSE_TYPES:
+        msg_ = (f'ground-truth topic {topic} is {msgtype}, not a pose; pick a PoseStamped, '
+                'Odometry or TransformStamped topic with --gt-topic')
+        raise InputError(msg_)
+    tracked: str | None = opts.gt_frame
+    for _, recv_ns, msg in bag.messages([topic], start_ns=window[0], end_ns=window[1]):
+        if tracked is None:
+            tracked = _tracked_frame(msg, msgtype, thermal_frame, tf)
+        t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
+        stamps.append(t)
+        poses.append(pose_message_to_matrix(msg, msgtype=msgtype))
+    if tracked is None:
+        msg_ = (f'ground-truth topic {topic} has no message in the converted time window; '
+                'check --start/--end or pick another --gt-topic')
+        raise InputError(msg_)
+    if tracked == thermal_frame:
+        t_body_thermal = np.eye(4)
+    else:
+        try:
+            t_body_thermal = tf.lookup(target=tracked, source=thermal_frame)
+        except InputError as err:
+            msg_ = (f'ground truth on {topic} tracks frame {tracked!r}, but tf_static has no '
+                    f'chain from it to the thermal frame {thermal_frame!r} ({err}); pass '
+                    '--gt-frame or record tf_static')
+            raise InputError(msg_) from None
+    order = np.argsort(stamps, kind='stable')
+    return _Groundtruth(np.asarray(stamps)[order],
+                        [poses[i] @ t_body_thermal for i in order])
+
+
+def _tracked_frame(msg: Any, msgtype: str, thermal_frame: str, tf: StaticTransforms) -> str:
+    """The frame a ground-truth pose describes: a child frame if named, else the tf root."""
+    child = getattr(msg, 'child_frame_id', '') or ''
+    if child:
+        return str(child).lstrip('/')
+    return tf.root(thermal_frame)
+
+
+def _write_groundtruth(seq: SequenceWriter, gt: _Groundtruth, stamps: list[float],
+                       choice: TopicChoice) -> int:
+    lo, hi = stamps[0], stamps[-1]
+    keep = (gt.stamps_s >= lo - 0.05) & (gt.stamps_s <= hi + 0.05)
+    if not np.any(keep):
+        msg = (f'ground-truth topic {choice.gt} spans {gt.stamps_s[0]:.3f}..'
+               f'{gt.stamps_s[-1]:.3f} s but the thermal frames {lo:.3f}..{hi:.3f} s: no '
+               'overlap in time; check --stamp, or pick another --gt-topic'
+               if len(gt.stamps_s) else f'ground-truth topic {choice.gt} is empty')
+        raise InputError(msg)
+    lines = ['# ground truth trajectory', f'# thermal optical frame, from {choice.gt}',
+             '# timestamp tx ty tz qx qy qz qw']
+    count = 0
+    for t, pose in zip(gt.stamps_s[keep], [p for p, k in zip(gt.poses, keep, strict=True) if k],
+                       strict=True):
+        tr, q = matrix_to_pose(pose)
+        lines.append(f'{t:.6f} ' + ' '.join(f'{v:.9f}' for v in (*tr, *q)))
+        count += 1
+    seq.write_text('groundtruth.txt', '\n'.join(lines) + '\n')
+    return count
+
+
+def _frame_rate(stamps: list[float]) -> float:
+    if len(stamps) < 2:
+        return 30.0
+    return float(round(1.0 / float(np.median(np.diff(stamps))), 1))
+
+
+def _why_empty(report: ConvertReport, dropped: dict[str, int]) -> str:
+    if report.thermal_frames == 0:
+        return 'no thermal message in the selected time window'
+    if dropped['no_depth']:
+        return (f'none of {report.thermal_frames} thermal frames has a depth frame within '
+                '--max-dt; raise --max-dt, check --stamp, or use --depth none')
+    return ', '.join(f'{k}: {v}' for k, v in dropped.items() if v)
+
+
+def _provenance(report: ConvertReport, opts: ConvertOptions, cam: Intrinsics,
+                fps: float) -> dict[str, Any]:
+    options = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(opts).items()}
+    return {
+        'thermbench': __version__,
+        'python': platform.python_version(),
+        'created_by': 'thermbench convert bag',
+        'options': options,
+        'thermal_camera': asdict(cam),
+        'fps': fps,
+        **json.loads(json.dumps(asdict(report))),
+    }

@@ -1,0 +1,494 @@
+"""TUM RGB-D sequences and TUM trajectory files.
+
+A sequence (DESIGN.md section 4.2) is what ``convert`` writes and ``run-slam`` reads::
+
+    SEQ/rgb/<t>.png  depth/<t>.png  thermal_raw/<t>.png   <t> = stamp, 6 decimals
+    SEQ/rgb.txt depth.txt        three "#" header lines as in the TUM benchmark
+    SEQ/associations.txt         "t rgb/<t>.png t depth/<t>.png", no header: ORB-SLAM3's
+                                 rgbd_tum reads every line as a frame
+    SEQ/groundtruth.txt ...      added by the caller (``write_text``, ``write_trajectory``)
+
+``SequenceWriter`` writes it into ``SEQ.partial/`` and renames it to ``SEQ`` only when
+the with-block ends without an exception, so a directory named ``SEQ`` is always complete.
+PNG encoding (the slow part) runs on a few threads, with a bounded number of frames in
+flight so memory stays flat however long the sequence.
+
+Trajectories are ``timestamp tx ty tz qx qy qz qw`` lines (camera-to-world), read
+tolerantly (comments, blank lines, comma or tab separators) but strictly (eight finite
+numbers per line and a unit quaternion, or an ``InputError`` naming file and line).
+
+Deliberately not here: choosing frames, refining thermal images or registering depth
+(``convert`` does that and hands finished arrays to ``add``), and reading sequences for
+SLAM beyond the list files.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import threading
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import TYPE_CHECKING, Any, Self
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from thermbench.depth.register import depth_to_png
+from thermbench.errors import InputError, ThermbenchError
+from thermbench.geometry import matrix_to_pose, pose_matrix
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+    from types import TracebackType
+
+    from thermbench.geometry import FloatArray
+
+#: The list files ``SequenceWriter`` owns; ``write_text`` may not replace them.
+LIST_FILES = ('rgb.txt', 'depth.txt', 'associations.txt')
+TRAJECTORY_HEADER = '# timestamp tx ty tz qx qy qz qw'
+_PNG = [cv2.IMWRITE_PNG_COMPRESSION, 1]  # fast: encoding speed bounds conversion speed
+
+
+def stamp_name(stamp_s: float) -> str:
+    """A stamp as it names files and fills the list files: seconds with 6 decimals."""
+    return f'{stamp_s:.6f}'
+
+
+def _list_header(kind: str, source: str) -> str:
+    # Three lines, as in the TUM benchmark: ORB-SLAM3's mono_tum skips exactly three.
+    return f'# {kind}\n# file: {source!r}\n# timestamp filename\n'
+
+
+def _encode_png(path: Path, image: npt.NDArray[Any]) -> None:
+    ok, buf = cv2.imencode('.png', image, _PNG)  # releases the GIL while it compresses
+    if not ok:
+        msg = f'{path}: OpenCV could not encode the image as PNG'
+        raise ThermbenchError(msg)
+    path.write_bytes(buf.tobytes())
+
+
+class SequenceWriter:
+    """Write a TUM RGB-D sequence atomically: ``PATH.partial/``, renamed on success.
+
+    Use as a context manager::
+
+        with SequenceWriter(out, force=args.force) as seq:
+            for stamp, image, depth in frames:
+                seq.add(stamp, image, depth)
+            seq.write_trajectory('groundtruth.txt', stamps, poses)
+            seq.write_json('thermbench.json', provenance)
+
+    Args:
+        path: The sequence directory to create.
+        force: Replace an existing ``path`` (only once the new sequence is complete).
+        depth_factor: Depth PNG units per metre (5000 as in TUM).
+        keep_raw: Also write the raw 16-bit thermal frames to ``thermal_raw/``.
+        workers: Threads encoding PNGs; 0 encodes in the calling thread.
+        source: What the sequence was made from (the bag's name), for the list files'
+            ``# file:`` line; empty by default, so that the files do not depend on where
+            the sequence is written.
+
+    Raises:
+        InputError: ``path`` exists and ``force`` is False (raised on entering).
+
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        force: bool = False,
+        depth_factor: float = 5000.0,
+        keep_raw: bool = False,
+        workers: int = 2,
+        source: str = '',
+    ) -> None:
+        if not (np.isfinite(depth_factor) and depth_factor > 0):
+            msg = f'depth factor must be positive, got {depth_factor}'
+            raise InputError(msg)
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + '.partial')
+        self.force = force
+        self.depth_factor = float(depth_factor)
+        self.keep_raw = keep_raw
+        self.workers = max(int(workers), 0)
+        self.source = source
+        self._rgb: dict[str, bool] = {}  # stamp name -> has depth
+        self._pool: ThreadPoolExecutor | None = None
+        # PNGs in flight at most: enough to keep every worker busy, few enough that memory
+        # stays flat when encoding is slower than producing (add() then waits).
+        self._slots = threading.BoundedSemaphore(max(2 * self.workers, 1))
+        self._pending: deque[Future[None]] = deque()
+        self._open = False
+
+    def __enter__(self) -> Self:
+        if self.path.exists() and not self.force:
+            msg = f'{self.path} exists; pass --force to replace it'
+            raise InputError(msg)
+        if self.partial.exists():
+            # Left by a run that was killed; the name says it is ours to remove.
+            _remove(self.partial)
+        try:
+            self.partial.mkdir(parents=True)
+            (self.partial / 'rgb').mkdir()
+            if self.keep_raw:
+                (self.partial / 'thermal_raw').mkdir()
+        except OSError as err:
+            msg = f'{self.partial}: cannot create the sequence directory ({err.strerror})'
+            raise InputError(msg) from None
+        if self.workers:
+            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix='png')
+        self._open = True
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        if exc_type is None:
+            try:
+                self._finish()
+            except BaseException:
+                self._abort()
+                raise
+        else:
+            self._abort()
+
+    @property
+    def frames(self) -> int:
+        """Frames added so far."""
+        return len(self._rgb)
+
+    def add(
+        self,
+        stamp_s: float,
+        image: npt.NDArray[np.uint8],
+        depth_m: npt.NDArray[np.float32] | None = None,
+        raw: npt.NDArray[np.uint16] | None = None,
+    ) -> None:
+        """Add one frame; its PNGs are encoded in the background.
+
+        Args:
+            stamp_s: The frame's stamp (seconds); names its files.
+            image: The 8-bit "rgb" image: gray (H, W) or BGR (H, W, 3).
+            depth_m: Depth in metres in the same camera, (H, W) float32, 0 = no data; or
+                None for a frame without depth (it appears in rgb.txt only).
+            raw: The raw 16-bit thermal frame, written when ``keep_raw``.
+
+        Raises:
+            InputError: Two frames with the same stamp at microsecond resolution.
+            ValueError: Wrong dtype or shape, or NaN/negative depth.
+            ThermbenchError: Writing an earlier frame failed.
+
+        """
+        if not self._open:
+            msg = 'SequenceWriter.add() outside its with-block'
+            raise RuntimeError(msg)
+        self._raise_failures(block=False)
+        name = stamp_name(stamp_s)
+        if name in self._rgb:
+            msg = (
+                f'{self.path}: two frames have the stamp {name}; frames need distinct '
+                'stamps at microsecond resolution'
+            )
+            raise InputError(msg)
+        img = np.asarray(image)
+        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+            msg = f'image must be uint8 (H, W) or (H, W, 3), got {img.dtype} {img.shape}'
+            raise ValueError(msg)
+        jobs: list[tuple[Path, npt.NDArray[Any]]] = [(self.partial / 'rgb' / f'{name}.png', img)]
+        if depth_m is not None:
+            if np.shape(depth_m) != img.shape[:2]:
+                msg = f'depth {np.shape(depth_m)} and image {img.shape[:2]} differ in size'
+                raise ValueError(msg)
+            (self.partial / 'depth').mkdir(exist_ok=True)
+            png = depth_to_png(depth_m, self.depth_factor)  # validates here, not in a thread
+            jobs.append((self.partial / 'depth' / f'{name}.png', png))
+        if self.keep_raw:
+            if raw is None:
+                msg = 'keep_raw is set but the frame has no raw image'
+                raise ValueError(msg)
+            raw_arr = np.asarray(raw)
+            if raw_arr.dtype != np.uint16 or raw_arr.ndim != 2:
+                msg = f'raw must be uint16 (H, W), got {raw_arr.dtype} {raw_arr.shape}'
+                raise ValueError(msg)
+            jobs.append((self.partial / 'thermal_raw' / f'{name}.png', raw_arr))
+        self._rgb[name] = depth_m is not None
+        for path, array in jobs:
+            # A copy: callers may reuse their buffers for the next frame.
+            self._submit(path, np.array(array, copy=True, order='C'))
+
+    def write_text(self, name: str, text: str) -> Path:
+        """Write an extra file into the sequence (e.g. ``orbslam3.yaml``) now.
+
+        Raises:
+            ValueError: ``name`` leaves the sequence or is one of the list files.
+
+        """
+        path = self._extra(name)
+        path.write_text(text, encoding='utf-8')
+        return path
+
+    def write_json(self, name: str, obj: Any) -> Path:
+        """Write ``obj`` as indented JSON into the sequence (e.g. ``thermbench.json``)."""
+        return self.write_text(name, json.dumps(obj, indent=2) + '\n')
+
+    def write_trajectory(self, name: str, stamps_s: npt.ArrayLike, poses: npt.ArrayLike) -> Path:
+        """Write a TUM trajectory into the sequence (e.g. ``groundtruth.txt``)."""
+        return self.write_text(name, trajectory_text(stamps_s, poses))
+
+    def _extra(self, name: str) -> Path:
+        if not self._open:
+            msg = 'SequenceWriter: write_text()/write_json() outside its with-block'
+            raise RuntimeError(msg)
+        rel = PurePosixPath(name)
+        if rel.is_absolute() or '..' in rel.parts or not rel.parts:
+            msg = f'extra file name {name!r} must be a relative path inside the sequence'
+            raise ValueError(msg)
+        if str(rel) in LIST_FILES:
+            msg = f'{name} is written by SequenceWriter itself'
+            raise ValueError(msg)
+        path = self.partial.joinpath(*rel.parts)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def _submit(self, path: Path, array: npt.NDArray[Any]) -> None:
+        if self._pool is None:
+            self._encode(path, array)
+            return
+        self._slots.acquire()
+        try:
+            future = self._pool.submit(self._encode, path, array)
+        except BaseException:
+            self._slots.release()
+            raise
+        future.add_done_callback(lambda _: self._slots.release())
+        self._pending.append(future)
+
+    @staticmethod
+    def _encode(path: Path, array: npt.NDArray[Any]) -> None:
+        try:
+            _encode_png(path, array)
+        except OSError as err:
+            msg = f'{path}: cannot write ({err.strerror or err})'
+            raise ThermbenchError(msg) from None
+
+    def _raise_failures(self, *, block: bool) -> None:
+        """Re-raise the first failed encoding; with ``block``, wait for all of them."""
+        while self._pending and (block or self._pending[0].done()):
+            self._pending.popleft().result()
+
+    def _finish(self) -> None:
+        self._raise_failures(block=True)
+        self._shutdown()
+        names = sorted(self._rgb, key=float)
+        rgb = [f'{n} rgb/{n}.png\n' for n in names]
+        with_depth = [n for n in names if self._rgb[n]]
+        (self.partial / 'rgb.txt').write_text(
+            _list_header('color images', self.source) + ''.join(rgb), encoding='utf-8'
+        )
+        if with_depth:
+            depth = [f'{n} depth/{n}.png\n' for n in with_depth]
+            assoc = [f'{n} rgb/{n}.png {n} depth/{n}.png\n' for n in with_depth]
+            (self.partial / 'depth.txt').write_text(
+                _list_header('depth maps', self.source) + ''.join(depth), encoding='utf-8'
+            )
+            (self.partial / 'associations.txt').write_text(''.join(assoc), encoding='utf-8')
+        self._publish()
+
+    def _publish(self) -> None:
+        """Rename the finished ``PATH.partial`` to ``PATH`` (replacing it with ``force``)."""
+        old: Path | None = None
+        if self.path.exists() or self.path.is_symlink():
+            if not self.force:
+                msg = f'{self.path} appeared while writing; pass --force to replace it'
+                raise InputError(msg)
+            old = self.path.with_name(self.path.name + '.replaced')
+            if old.exists():
+                _remove(old)
+            self.path.rename(old)
+        try:
+            self.partial.rename(self.path)
+        except OSError:
+            if old is not None:
+                old.rename(self.path)  # put the previous sequence back
+            raise
+        if old is not None:
+            _remove(old)
+        self._open = False
+
+    def _shutdown(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def _abort(self) -> None:
+        self._open = False
+        self._shutdown()
+        self._pending.clear()
+        if self.partial.exists():
+            _remove(self.partial)
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+# --- trajectories ---------------------------------------------------------------------
+
+
+def trajectory_text(stamps_s: npt.ArrayLike, poses: npt.ArrayLike, *, header: bool = True) -> str:
+    """Poses as TUM trajectory text, one ``timestamp tx ty tz qx qy qz qw`` line each.
+
+    Args:
+        stamps_s: (N,) stamps in seconds.
+        poses: (N, 4, 4) camera-to-world transforms.
+        header: Start with ``# timestamp tx ty tz qx qy qz qw`` (as groundtruth.txt).
+
+    Raises:
+        ValueError: Shapes disagree or a value is not finite.
+
+    """
+    stamps = np.asarray(stamps_s, dtype=np.float64).reshape(-1)
+    mats = np.asarray(poses, dtype=np.float64)
+    if mats.shape != (len(stamps), 4, 4):
+        msg = f'expected {len(stamps)} poses of shape (4, 4), got {mats.shape}'
+        raise ValueError(msg)
+    if not (np.isfinite(stamps).all() and np.isfinite(mats).all()):
+        msg = 'trajectory has non-finite stamps or poses'
+        raise ValueError(msg)
+    lines = [TRAJECTORY_HEADER] if header else []
+    for stamp, mat in zip(stamps, mats, strict=True):
+        t, q = matrix_to_pose(mat)
+        # Enough digits that reading back reproduces the pose to better than 1e-9.
+        lines.append(
+            f'{stamp:.9f} {t[0]:.10f} {t[1]:.10f} {t[2]:.10f} '
+            f'{q[0]:.12f} {q[1]:.12f} {q[2]:.12f} {q[3]:.12f}'
+        )
+    return '\n'.join(lines) + '\n' if lines else ''
+
+
+def write_trajectory(
+    path: Path, stamps_s: npt.ArrayLike, poses: npt.ArrayLike, *, header: bool = True
+) -> None:
+    """Write a TUM trajectory file (see ``trajectory_text``)."""
+    Path(path).write_text(trajectory_text(stamps_s, poses, header=header), encoding='utf-8')
+
+
+_SPLIT = re.compile(r'[\s,]+')
+
+
+def _data_lines(path: Path) -> Iterable[tuple[int, list[str]]]:
+    """Non-comment lines of a TUM text file as fields, with 1-based line numbers.
+
+    The TUM tools' rules: commas and tabs separate like spaces; lines starting with ``#``
+    and blank lines are skipped.
+    """
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        msg = f'{path}: cannot read ({err})'
+        raise InputError(msg) from None
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith('#'):
+            continue
+        yield number, [f for f in _SPLIT.split(stripped) if f]
+
+
+def read_trajectory(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Read a TUM trajectory: (N,) stamps and (N, 4, 4) camera-to-world poses, file order.
+
+    Raises:
+        InputError: A line without exactly eight numbers, a NaN or infinite value, or a
+            quaternion far from unit length; the message names file and line.
+
+    """
+    stamps: list[float] = []
+    poses: list[FloatArray] = []
+    for number, fields in _data_lines(path):
+        where = f'{path}:{number}'
+        if len(fields) != 8:
+            msg = f'{where}: expected 8 columns (timestamp tx ty tz qx qy qz qw), got {len(fields)}'
+            raise InputError(msg)
+        try:
+            values = np.array([float(f) for f in fields])
+        except ValueError:
+            msg = f'{where}: not a number in {" ".join(fields)!r}'
+            raise InputError(msg) from None
+        if not np.isfinite(values).all():
+            msg = f'{where}: NaN or infinite value'
+            raise InputError(msg)
+        norm = float(np.linalg.norm(values[4:]))
+        if abs(norm - 1.0) > 1e-2:
+            msg = (
+                f'{where}: quaternion (qx qy qz qw) has length {norm:.4g}, not 1; is the '
+                'column order timestamp tx ty tz qx qy qz qw?'
+            )
+            raise InputError(msg)
+        stamps.append(float(values[0]))
+        poses.append(pose_matrix(values[1:4], values[4:] / norm))
+    if not poses:
+        return np.empty(0), np.empty((0, 4, 4))
+    return np.asarray(stamps), np.stack(poses)
+
+
+@dataclass(frozen=True)
+class Association:
+    """One line of ``associations.txt``: an rgb image and the depth image that goes with it."""
+
+    rgb_stamp_s: float
+    rgb_file: str
+    depth_stamp_s: float
+    depth_file: str
+
+
+def read_associations(path: Path) -> list[Association]:
+    """Read an associations file by the TUM benchmark's ``associate.py`` rules.
+
+    Raises:
+        InputError: A line that is not ``t rgb_file t depth_file``; names file and line.
+
+    """
+    out: list[Association] = []
+    for number, fields in _data_lines(path):
+        where = f'{path}:{number}'
+        if len(fields) != 4:
+            msg = f'{where}: expected "t rgb_file t depth_file", got {len(fields)} columns'
+            raise InputError(msg)
+        try:
+            out.append(Association(float(fields[0]), fields[1], float(fields[2]), fields[3]))
+        except ValueError:
+            msg = f'{where}: a stamp is not a number'
+            raise InputError(msg) from None
+    return out
+
+
+def read_image_list(path: Path) -> list[tuple[float, str]]:
+    """Read ``rgb.txt`` or ``depth.txt``: (stamp, file) pairs in file order.
+
+    Raises:
+        InputError: A line that is not ``timestamp filename``; names file and line.
+
+    """
+    out: list[tuple[float, str]] = []
+    for number, fields in _data_lines(path):
+        if len(fields) != 2:
+            msg = f'{path}:{number}: expected "timestamp filename", got {len(fields)} columns'
+            raise InputError(msg)
+        try:
+            out.append((float(fields[0]), fields[1]))
+        except ValueError:
+            msg = f'{path}:{number}: the stamp {fields[0]!r} is not a number'
+            raise InputError(msg) from None
+    return out
