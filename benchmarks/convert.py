@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-THERMBENCH = r'''
+THERMBENCH = r"""
 import json, resource, sys, time
 from pathlib import Path
 from thermbench.convert import convert_bag
@@ -32,9 +32,9 @@ report = convert_bag(Path(sys.argv[1]), Path(sys.argv[2]))
 wall = time.perf_counter() - start
 print(json.dumps({'wall': wall, 'frames': report.frames_written, 'read': report.thermal_frames,
                   'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
-'''
+"""
 
-PLAIN = r'''
+PLAIN = r"""
 import json, resource, sys, time
 from pathlib import Path
 import cv2, numpy as np
@@ -56,19 +56,21 @@ with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as re
             cv2.imwrite(str(out / 'rgb' / f'{t:.6f}.png'), gray)
             rgb.append(t)
         else:
-            cv2.imwrite(str(out / 'depth' / f'{t:.6f}.png'), (img.astype(np.uint32) * 5).astype(np.uint16))
+            mm5 = (img.astype(np.uint32) * 5).astype(np.uint16)  # TUM depth factor 5000
+            cv2.imwrite(str(out / 'depth' / f'{t:.6f}.png'), mm5)
             depth.append(t)
 (out / 'rgb.txt').write_text(''.join(f'{t:.6f} rgb/{t:.6f}.png\n' for t in rgb))
 (out / 'depth.txt').write_text(''.join(f'{t:.6f} depth/{t:.6f}.png\n' for t in depth))
 wall = time.perf_counter() - start
 print(json.dumps({'wall': wall, 'frames': len(rgb), 'read': len(rgb),
                   'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
-'''
+"""
 
 
 def _run(code: str, bag: Path, out: Path) -> dict[str, float]:
-    result = subprocess.run([sys.executable, '-c', code, str(bag), str(out)],
-                            capture_output=True, text=True, check=True)
+    result = subprocess.run(
+        [sys.executable, '-c', code, str(bag), str(out)], capture_output=True, text=True, check=True
+    )
     return json.loads(result.stdout.strip().splitlines()[-1])  # type: ignore[no-any-return]
 
 
@@ -87,21 +89,30 @@ def main() -> None:
         rows = []
         for duration in (args.duration, 2 * args.duration):
             bag = root / f'bench_{duration:g}.mcap'
-            simulate(bag, SimOptions(args.scenario, duration_s=duration,
-                                     thermal_size=(width, height)), fmt='mcap')
+            simulate(
+                bag,
+                SimOptions(args.scenario, duration_s=duration, thermal_size=(width, height)),
+                fmt='mcap',
+            )
             runs = [('thermbench', THERMBENCH)]
             if duration == args.duration:
                 runs.append(('plain loop', PLAIN))
             for name, code in runs:
                 r = _run(code, bag, root / f'{name.replace(" ", "_")}_{duration:g}')
                 rows.append((name, duration, r))
-        print(f'{args.scenario}, thermal {args.resolution}, RGB-D {width}x{width * 3 // 4}, '
-              f'30 Hz, MCAP (zstd)')
-        print(f'{"converter":12s} {"bag s":>6s} {"frames":>7s} {"wall s":>7s} {"frames/s":>9s} '
-              f'{"peak RSS MB":>11s}')
+        print(
+            f'{args.scenario}, thermal {args.resolution}, RGB-D {width}x{width * 3 // 4}, '
+            f'30 Hz, MCAP (zstd)'
+        )
+        print(
+            f'{"converter":12s} {"bag s":>6s} {"frames":>7s} {"wall s":>7s} {"frames/s":>9s} '
+            f'{"peak RSS MB":>11s}'
+        )
         for name, duration, r in rows:
-            print(f'{name:12s} {duration:6.0f} {r["read"]:7.0f} {r["wall"]:7.2f} '
-                  f'{r["read"] / r["wall"]:9.1f} {r["rss_mb"]:11.0f}')
+            print(
+                f'{name:12s} {duration:6.0f} {r["read"]:7.0f} {r["wall"]:7.2f} '
+                f'{r["read"] / r["wall"]:9.1f} {r["rss_mb"]:11.0f}'
+            )
 
 
 if __name__ == '__main__':

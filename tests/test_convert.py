@@ -27,16 +27,26 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path
     for scenario in SCENARIOS:
         for fmt, suffix in (('ros1', '.bag'), ('ros2', ''), ('mcap', '.mcap')):
             path = root / f'{scenario}_{fmt}{suffix}'
-            simulate(path, SimOptions(scenario, duration_s=2.5, thermal_size=(160, 128),
-                                      color_size=(128, 96), seed=11, ffc_interval_s=1.0),
-                     fmt=fmt)  # type: ignore[arg-type]
+            simulate(
+                path,
+                SimOptions(
+                    scenario,
+                    duration_s=2.5,
+                    thermal_size=(160, 128),
+                    color_size=(128, 96),
+                    seed=11,
+                    ffc_interval_s=1.0,
+                ),
+                fmt=fmt,
+            )  # type: ignore[arg-type]
             out[scenario, fmt] = path
     return out
 
 
 @pytest.fixture(scope='module')
-def sequences(bags: dict[tuple[str, str], Path],
-              tmp_path_factory: pytest.TempPathFactory) -> dict[tuple[str, str], Path]:
+def sequences(
+    bags: dict[tuple[str, str], Path], tmp_path_factory: pytest.TempPathFactory
+) -> dict[tuple[str, str], Path]:
     root = tmp_path_factory.mktemp('convert_out')
     out = {}
     for (scenario, fmt), bag in bags.items():
@@ -47,8 +57,11 @@ def sequences(bags: dict[tuple[str, str], Path],
 
 
 def _tree(seq: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(seq)): p.read_bytes() for p in sorted(seq.rglob('*'))
-            if p.is_file() and p.name != 'thermbench.json'}
+    return {
+        str(p.relative_to(seq)): p.read_bytes()
+        for p in sorted(seq.rglob('*'))
+        if p.is_file() and p.name != 'thermbench.json'
+    }
 
 
 @pytest.mark.parametrize('scenario', SCENARIOS)
@@ -63,8 +76,14 @@ def test_every_format_converts_to_the_same_sequence(
 
 def test_sequence_layout_follows_the_tum_benchmark(sequences: dict[tuple[str, str], Path]) -> None:
     seq = sequences['bright_line', 'mcap']
-    for name in ('rgb.txt', 'depth.txt', 'associations.txt', 'groundtruth.txt',
-                 'orbslam3.yaml', 'thermbench.json'):
+    for name in (
+        'rgb.txt',
+        'depth.txt',
+        'associations.txt',
+        'groundtruth.txt',
+        'orbslam3.yaml',
+        'thermbench.json',
+    ):
         assert (seq / name).is_file(), name
     assert not seq.with_name(seq.name + '.partial').exists()
     rgb_lines = (seq / 'rgb.txt').read_text().splitlines()
@@ -95,14 +114,16 @@ def test_provenance_counts_ffc_events_and_drops(sequences: dict[tuple[str, str],
     assert meta['dropped']['ffc_frozen'] >= 10  # two FFCs in 2.5 s, ~9 frozen frames each
     assert len(meta['nuc_events']) == 2
     assert meta['frames_written'] == len(
-        (sequences['dark_circle', 'ros1'] / 'associations.txt').read_text().splitlines())
+        (sequences['dark_circle', 'ros1'] / 'associations.txt').read_text().splitlines()
+    )
 
 
 def _read_tum(path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
     rows = [line.split() for line in path.read_text().splitlines() if not line.startswith('#')]
     stamps = np.array([float(r[0]) for r in rows])
-    return stamps, [pose_matrix([float(v) for v in r[1:4]], [float(v) for v in r[4:8]])
-                    for r in rows]
+    return stamps, [
+        pose_matrix([float(v) for v in r[1:4]], [float(v) for v in r[4:8]]) for r in rows
+    ]
 
 
 @pytest.mark.parametrize('scenario', SCENARIOS)
@@ -148,18 +169,44 @@ def boson_bag(boson_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
         for i in range(10):
             raw = cv2.imread(str(boson_dir / f'raw16_{i}.tiff'), cv2.IMREAD_UNCHANGED)
             t = 1_600_000_000_000_000_000 + i * 33_333_333
-            bag.write_image('/flir_boson/image_raw', stamp_ns=t, log_ns=t + 1000,
-                            frame_id='boson_camera', image=raw, encoding='mono16')
-            bag.write_camera_info('/flir_boson/camera_info', stamp_ns=t, log_ns=t + 2000,
-                                  frame_id='boson_camera', intrinsics=cam)
+            bag.write_image(
+                '/flir_boson/image_raw',
+                stamp_ns=t,
+                log_ns=t + 1000,
+                frame_id='boson_camera',
+                image=raw,
+                encoding='mono16',
+            )
+            bag.write_camera_info(
+                '/flir_boson/camera_info',
+                stamp_ns=t,
+                log_ns=t + 2000,
+                frame_id='boson_camera',
+                intrinsics=cam,
+            )
     return path
 
 
-def test_minmax_on_real_boson_frames_equals_flirs_own_agc(boson_bag: Path, boson_dir: Path,
-                                                          tmp_path: Path) -> None:
+def test_minmax_on_real_boson_frames_equals_flirs_own_agc(
+    boson_bag: Path, boson_dir: Path, tmp_path: Path
+) -> None:
     seq = tmp_path / 'boson'
-    assert main(['convert', 'bag', str(boson_bag), str(seq), '--refine', 'minmax',
-                 '--depth', 'none', '--keep-raw']) == 0
+    assert (
+        main(
+            [
+                'convert',
+                'bag',
+                str(boson_bag),
+                str(seq),
+                '--refine',
+                'minmax',
+                '--depth',
+                'none',
+                '--keep-raw',
+            ]
+        )
+        == 0
+    )
     images = sorted((seq / 'rgb').iterdir())
     assert len(images) == 10
     for i in (0, 1, 5, 9):
@@ -167,8 +214,9 @@ def test_minmax_on_real_boson_frames_equals_flirs_own_agc(boson_bag: Path, boson
         flir = cv2.imread(str(boson_dir / f'agc_{i}.tiff'), cv2.IMREAD_UNCHANGED)
         np.testing.assert_array_equal(ours, flir)
     raw = cv2.imread(str(sorted((seq / 'thermal_raw').iterdir())[3]), cv2.IMREAD_UNCHANGED)
-    np.testing.assert_array_equal(raw, cv2.imread(str(boson_dir / 'raw16_3.tiff'),
-                                                  cv2.IMREAD_UNCHANGED))
+    np.testing.assert_array_equal(
+        raw, cv2.imread(str(boson_dir / 'raw16_3.tiff'), cv2.IMREAD_UNCHANGED)
+    )
 
 
 # -- refinement on a dark scenario ---------------------------------------------------------
@@ -190,15 +238,22 @@ def _orb_stats(seq: Path) -> tuple[float, float]:
 
 def test_default_refinement_beats_minmax_on_a_dark_scenario(tmp_path: Path) -> None:
     bag = tmp_path / 'dark.mcap'
-    simulate(bag, SimOptions('dark_circle', duration_s=4.0, thermal_size=(320, 256),
-                             color_size=(64, 48), seed=5), fmt='mcap')
+    simulate(
+        bag,
+        SimOptions(
+            'dark_circle', duration_s=4.0, thermal_size=(320, 256), color_size=(64, 48), seed=5
+        ),
+        fmt='mcap',
+    )
     default, minmax = tmp_path / 'default', tmp_path / 'minmax'
     convert_bag(bag, default, ConvertOptions(depth='none'))
     convert_bag(bag, minmax, ConvertOptions(depth='none', refine='minmax'))
     matched_default, flicker_default = _orb_stats(default)
     matched_minmax, flicker_minmax = _orb_stats(minmax)
-    print(f'ORB matches/frame default {matched_default:.0f} minmax {matched_minmax:.0f}; '
-          f'mean brightness change default {flicker_default:.2f} minmax {flicker_minmax:.2f}')
+    print(
+        f'ORB matches/frame default {matched_default:.0f} minmax {matched_minmax:.0f}; '
+        f'mean brightness change default {flicker_default:.2f} minmax {flicker_minmax:.2f}'
+    )
     assert matched_default > 1.5 * matched_minmax
     assert flicker_default < flicker_minmax
 
@@ -208,20 +263,22 @@ def test_default_refinement_beats_minmax_on_a_dark_scenario(tmp_path: Path) -> N
 
 def test_every_start_end_and_colormap(bags: dict[tuple[str, str], Path], tmp_path: Path) -> None:
     seq = tmp_path / 'cut'
-    report = convert_bag(bags['bright_line', 'mcap'], seq,
-                         ConvertOptions(start_s=0.5, end_s=2.0, every=2, colormap='inferno',
-                                        depth='none'))
+    report = convert_bag(
+        bags['bright_line', 'mcap'],
+        seq,
+        ConvertOptions(start_s=0.5, end_s=2.0, every=2, colormap='inferno', depth='none'),
+    )
     stamps = [float(p.stem) for p in (seq / 'rgb').iterdir()]
-    assert 1_700_000_000.4 < min(stamps) and max(stamps) < 1_700_000_002.05
+    assert min(stamps) > 1_700_000_000.4 and max(stamps) < 1_700_000_002.05
     assert report.dropped['every'] > 0
     image = cv2.imread(str(next((seq / 'rgb').iterdir())), cv2.IMREAD_UNCHANGED)
     assert image.ndim == 3 and image.shape[2] == 3
     assert not (seq / 'depth').exists() or not any((seq / 'depth').iterdir())
 
 
-def test_existing_output_is_refused_without_force(bags: dict[tuple[str, str], Path],
-                                                  tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_existing_output_is_refused_without_force(
+    bags: dict[tuple[str, str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     seq = tmp_path / 'seq'
     seq.mkdir()
     (seq / 'mine.txt').write_text('keep')
@@ -235,8 +292,7 @@ def test_existing_output_is_refused_without_force(bags: dict[tuple[str, str], Pa
 # -- bad input: one line, exit 2, nothing half-written -------------------------------------
 
 
-def _fails(capsys: pytest.CaptureFixture[str], argv: list[str], needle: str,
-           out: Path) -> None:
+def _fails(capsys: pytest.CaptureFixture[str], argv: list[str], needle: str, out: Path) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
@@ -248,9 +304,13 @@ def _fails(capsys: pytest.CaptureFixture[str], argv: list[str], needle: str,
 
 @pytest.mark.parametrize('fmt', ['ros1', 'ros2', 'mcap'])
 @pytest.mark.parametrize('damage', ['missing', 'empty', 'truncated', 'garbled', 'text'])
-def test_damaged_bags_are_one_line(bags: dict[tuple[str, str], Path], tmp_path: Path,
-                                   capsys: pytest.CaptureFixture[str], fmt: str,
-                                   damage: str) -> None:
+def test_damaged_bags_are_one_line(
+    bags: dict[tuple[str, str], Path],
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    fmt: str,
+    damage: str,
+) -> None:
     src = bags['bright_line', fmt]
     storage = next(src.glob('*.db3')) if src.is_dir() else src
     bag = tmp_path / src.name
@@ -262,20 +322,27 @@ def test_damaged_bags_are_one_line(bags: dict[tuple[str, str], Path], tmp_path: 
             shutil.copy(src, bag)
             target = bag
         data = target.read_bytes()
-        target.write_bytes({
-            'empty': b'',
-            'truncated': data[: len(data) // 2],
-            'garbled': data[:4096] + bytes(len(data) - 8192) + data[-4096:],
-            'text': b'this is not a bag\n' * 100,
-        }[damage])
+        target.write_bytes(
+            {
+                'empty': b'',
+                'truncated': data[: len(data) // 2],
+                'garbled': data[:4096] + bytes(len(data) - 8192) + data[-4096:],
+                'text': b'this is not a bag\n' * 100,
+            }[damage]
+        )
     out = tmp_path / 'seq'
     _fails(capsys, ['convert', 'bag', str(bag), str(out)], bag.name, out)
 
 
 def test_truncated_mcap_salvages_what_precedes_the_break(tmp_path: Path) -> None:
     bag = tmp_path / 'long.mcap'
-    simulate(bag, SimOptions('bright_line', duration_s=4.0, thermal_size=(320, 256),
-                             color_size=(160, 120), seed=1), fmt='mcap')
+    simulate(
+        bag,
+        SimOptions(
+            'bright_line', duration_s=4.0, thermal_size=(320, 256), color_size=(160, 120), seed=1
+        ),
+        fmt='mcap',
+    )
     cut = tmp_path / 'cut.mcap'
     cut.write_bytes(bag.read_bytes()[: int(bag.stat().st_size * 0.6)])
     assert main(['convert', 'bag', str(cut), str(tmp_path / 'refused')]) == 2
@@ -284,80 +351,159 @@ def test_truncated_mcap_salvages_what_precedes_the_break(tmp_path: Path) -> None
     assert 10 < report.frames_written < 120 * 0.7
 
 
-def _bag_with(tmp_path: Path, *, info: bool = True, encoding: str = 'mono16',
-              depth: np.ndarray | None = None, gt_offset_s: float = 0.0) -> Path:
+def _bag_with(
+    tmp_path: Path,
+    *,
+    info: bool = True,
+    encoding: str = 'mono16',
+    depth: np.ndarray | None = None,
+    gt_offset_s: float = 0.0,
+) -> Path:
     path = tmp_path / 'hand.bag'
     cam = Intrinsics(32, 24, 30.0, 30.0, 15.5, 11.5)
     rng = np.random.default_rng(0)
     with BagWriter(path, fmt='ros1') as bag:
-        bag.write_transforms('/tf_static', stamp_ns=10**18, log_ns=10**18, transforms=[
-            Transform('body', 'thermal', np.eye(4)), Transform('thermal', 'depth', np.eye(4))])
+        bag.write_transforms(
+            '/tf_static',
+            stamp_ns=10**18,
+            log_ns=10**18,
+            transforms=[
+                Transform('body', 'thermal', np.eye(4)),
+                Transform('thermal', 'depth', np.eye(4)),
+            ],
+        )
         for i in range(10):
             t = 10**18 + i * 33_333_333
             frame = (21000 + rng.integers(0, 400, (24, 32))).astype(np.uint16)
             if encoding == 'rgb8':
-                bag.write_image('/thermal/image_raw', stamp_ns=t, log_ns=t, frame_id='thermal',
-                                image=np.zeros((24, 32, 3), np.uint8), encoding='rgb8')
+                bag.write_image(
+                    '/thermal/image_raw',
+                    stamp_ns=t,
+                    log_ns=t,
+                    frame_id='thermal',
+                    image=np.zeros((24, 32, 3), np.uint8),
+                    encoding='rgb8',
+                )
             else:
-                bag.write_image('/thermal/image_raw', stamp_ns=t, log_ns=t, frame_id='thermal',
-                                image=frame, encoding=encoding)
+                bag.write_image(
+                    '/thermal/image_raw',
+                    stamp_ns=t,
+                    log_ns=t,
+                    frame_id='thermal',
+                    image=frame,
+                    encoding=encoding,
+                )
             if info:
-                bag.write_camera_info('/thermal/camera_info', stamp_ns=t, log_ns=t,
-                                      frame_id='thermal', intrinsics=cam)
+                bag.write_camera_info(
+                    '/thermal/camera_info', stamp_ns=t, log_ns=t, frame_id='thermal', intrinsics=cam
+                )
             if depth is not None:
-                bag.write_image('/camera/depth/image_raw', stamp_ns=t, log_ns=t,
-                                frame_id='depth', image=depth, encoding='32FC1')
-                bag.write_camera_info('/camera/depth/camera_info', stamp_ns=t, log_ns=t,
-                                      frame_id='depth', intrinsics=cam)
+                bag.write_image(
+                    '/camera/depth/image_raw',
+                    stamp_ns=t,
+                    log_ns=t,
+                    frame_id='depth',
+                    image=depth,
+                    encoding='32FC1',
+                )
+                bag.write_camera_info(
+                    '/camera/depth/camera_info',
+                    stamp_ns=t,
+                    log_ns=t,
+                    frame_id='depth',
+                    intrinsics=cam,
+                )
             g = t + round(gt_offset_s * 1e9)
-            bag.write_pose('/mocap/pose', stamp_ns=g, log_ns=t, frame_id='world',
-                           pose=np.eye(4))
+            bag.write_pose('/mocap/pose', stamp_ns=g, log_ns=t, frame_id='world', pose=np.eye(4))
     return path
 
 
-def test_thermal_without_camera_info_points_to_intrinsics(tmp_path: Path,
-                                                          capsys: pytest.CaptureFixture[str]
-                                                          ) -> None:
+def test_thermal_without_camera_info_points_to_intrinsics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = _bag_with(tmp_path, info=False)
-    _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none'],
-           '--intrinsics', tmp_path / 's')
+    _fails(
+        capsys,
+        ['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none'],
+        '--intrinsics',
+        tmp_path / 's',
+    )
     calib = tmp_path / 'boson.yaml'
-    calib.write_text('image_width: 32\nimage_height: 24\ncamera_matrix:\n  rows: 3\n  cols: 3\n'
-                     '  data: [30, 0, 15.5, 0, 30, 11.5, 0, 0, 1]\ndistortion_model: plumb_bob\n'
-                     'distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n')
-    assert main(['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none',
-                 '--intrinsics', str(calib)]) == 0
+    calib.write_text(
+        'image_width: 32\nimage_height: 24\ncamera_matrix:\n  rows: 3\n  cols: 3\n'
+        '  data: [30, 0, 15.5, 0, 30, 11.5, 0, 0, 1]\ndistortion_model: plumb_bob\n'
+        'distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0, 0, 0, 0, 0]\n'
+    )
+    assert (
+        main(
+            [
+                'convert',
+                'bag',
+                str(bag),
+                str(tmp_path / 's'),
+                '--depth',
+                'none',
+                '--intrinsics',
+                str(calib),
+            ]
+        )
+        == 0
+    )
 
 
-def test_a_bag_without_thermal_images_is_one_line(bags: dict[tuple[str, str], Path],
-                                                  tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bag_without_thermal_images_is_one_line(
+    bags: dict[tuple[str, str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = tmp_path / 'nothermal.bag'
     with BagWriter(bag, fmt='ros1') as w:
-        w.write_pose('/mocap/pose', stamp_ns=10**18, log_ns=10**18, frame_id='world',
-                     pose=np.eye(4))
+        w.write_pose(
+            '/mocap/pose', stamp_ns=10**18, log_ns=10**18, frame_id='world', pose=np.eye(4)
+        )
     _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's')], 'thermal', tmp_path / 's')
 
 
-def test_colour_on_the_thermal_topic_is_one_line(tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_colour_on_the_thermal_topic_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = _bag_with(tmp_path, encoding='rgb8')
-    _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none',
-                    '--thermal-topic', '/thermal/image_raw'], '/thermal/image_raw',
-           tmp_path / 's')
+    _fails(
+        capsys,
+        [
+            'convert',
+            'bag',
+            str(bag),
+            str(tmp_path / 's'),
+            '--depth',
+            'none',
+            '--thermal-topic',
+            '/thermal/image_raw',
+        ],
+        '/thermal/image_raw',
+        tmp_path / 's',
+    )
 
 
-def test_unknown_refine_method_lists_the_methods(bags: dict[tuple[str, str], Path],
-                                                 tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    _fails(capsys, ['convert', 'bag', str(bags['bright_line', 'mcap']), str(tmp_path / 's'),
-                    '--refine', 'temporal+sharpen'], 'sharpen', tmp_path / 's')
+def test_unknown_refine_method_lists_the_methods(
+    bags: dict[tuple[str, str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _fails(
+        capsys,
+        [
+            'convert',
+            'bag',
+            str(bags['bright_line', 'mcap']),
+            str(tmp_path / 's'),
+            '--refine',
+            'temporal+sharpen',
+        ],
+        'sharpen',
+        tmp_path / 's',
+    )
 
 
 def test_negative_depth_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = _bag_with(tmp_path, depth=np.full((24, 32), -1.0, np.float32))
-    _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's')], 'negative',
-           tmp_path / 's')
+    _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's')], 'negative', tmp_path / 's')
 
 
 def test_nan_depth_means_no_data_as_rep_118_says(tmp_path: Path) -> None:
@@ -369,20 +515,27 @@ def test_nan_depth_means_no_data_as_rep_118_says(tmp_path: Path) -> None:
     assert np.all(png[:, :10] == 0) and np.median(png[:, 12:]) == 10000
 
 
-def test_groundtruth_without_overlap_in_time_is_one_line(tmp_path: Path,
-                                                         capsys: pytest.CaptureFixture[str]
-                                                         ) -> None:
+def test_groundtruth_without_overlap_in_time_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = _bag_with(tmp_path, gt_offset_s=100.0)
-    _fails(capsys, ['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none'],
-           'overlap', tmp_path / 's')
+    _fails(
+        capsys,
+        ['convert', 'bag', str(bag), str(tmp_path / 's'), '--depth', 'none'],
+        'overlap',
+        tmp_path / 's',
+    )
 
 
-def test_bad_option_values_are_one_line(bags: dict[tuple[str, str], Path], tmp_path: Path,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_option_values_are_one_line(
+    bags: dict[tuple[str, str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     bag = str(bags['bright_line', 'mcap'])
-    for argv, needle in ((['--every', '0'], '--every'), (['--max-dt', '-1'], '--max-dt'),
-                         (['--start', '5', '--end', '1'], '--end'),
-                         (['--colormap', 'rainbowz'], 'rainbowz'),
-                         (['--thermal-topic', '/nope'], '/nope')):
-        _fails(capsys, ['convert', 'bag', bag, str(tmp_path / 's'), *argv], needle,
-               tmp_path / 's')
+    for argv, needle in (
+        (['--every', '0'], '--every'),
+        (['--max-dt', '-1'], '--max-dt'),
+        (['--start', '5', '--end', '1'], '--end'),
+        (['--colormap', 'rainbowz'], 'rainbowz'),
+        (['--thermal-topic', '/nope'], '/nope'),
+    ):
+        _fails(capsys, ['convert', 'bag', bag, str(tmp_path / 's'), *argv], needle, tmp_path / 's')

@@ -104,8 +104,19 @@ def test_open_bag_reports_summary_and_topic_table_of_every_format(
         assert bag.start_ns == T0
         assert bag.end_ns == T0 + (N - 1) * DT + 9000
         assert bag.duration_s == pytest.approx(((N - 1) * DT + 9000) / 1e9)
-        topics = bag.topics
+        index = bag.topics  # from the bag's index: counts and first images, no times
+        assert index['/thermal/image_raw'].first_ns is None
+        assert index['/thermal/image_raw'].rate_hz is None
+        topics = bag.scan()
         assert list(topics) == sorted(topics)
+        for name, info in index.items():
+            assert (info.msgtype, info.count, info.encoding, info.width, info.frame_id) == (
+                topics[name].msgtype,
+                topics[name].count,
+                topics[name].encoding,
+                topics[name].width,
+                topics[name].frame_id,
+            )
         thermal = topics['/thermal/image_raw']
         assert thermal.rate_hz == pytest.approx((N - 1) / ((N - 1) * DT / 1e9))
         assert thermal == TopicInfo(

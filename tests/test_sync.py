@@ -40,8 +40,17 @@ def test_offset_shifts_the_other_clock() -> None:
 def test_duplicates_and_out_of_order_stamps_are_counted_not_crashed_on() -> None:
     assoc: StreamAssociator[str, str] = StreamAssociator(max_dt=0.02)
     out = []
-    for t, kind in ((0.0, 'm'), (0.0, 'o'), (0.0, 'm'), (0.033, 'm'), (0.034, 'o'),
-                    (0.01, 'm'), (2.0, 'm'), (2.0, 'o'), (-5.0, 'm')):
+    for t, kind in (
+        (0.0, 'm'),
+        (0.0, 'o'),
+        (0.0, 'm'),
+        (0.033, 'm'),
+        (0.034, 'o'),
+        (0.01, 'm'),
+        (2.0, 'm'),
+        (2.0, 'o'),
+        (-5.0, 'm'),
+    ):
         out += assoc.push_master(t, f'm{t}') if kind == 'm' else assoc.push_other(t, f'o{t}')
     out += assoc.finish()
     assert assoc.stats.duplicates == 1
@@ -71,8 +80,11 @@ def test_a_silent_depth_stream_does_not_hold_back_thermal_frames() -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(0, 10), max_size=40), st.lists(st.floats(0, 10), max_size=40),
-       st.floats(0.001, 0.1))
+@given(
+    st.lists(st.floats(0, 10), max_size=40),
+    st.lists(st.floats(0, 10), max_size=40),
+    st.floats(0.001, 0.1),
+)
 def test_pairs_are_mutual_nearest_neighbours_within_max_dt(
     master: list[float], other: list[float], max_dt: float
 ) -> None:

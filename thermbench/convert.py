@@ -16,6 +16,8 @@ import json
 import logging
 import platform
 import time
+from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -47,6 +49,8 @@ from thermbench.thermal.nuc import NucDetector
 from thermbench.thermal.refine import DEFAULT_REFINE, parse_refiner
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     import numpy.typing as npt
 
     from thermbench.geometry import FloatArray, Intrinsics
@@ -122,8 +126,9 @@ class ConvertReport:
     salvage: str | None = None
 
 
-def convert_bag(bag_path: Path, out: Path, options: ConvertOptions | None = None, *,
-                force: bool = False) -> ConvertReport:
+def convert_bag(
+    bag_path: Path, out: Path, options: ConvertOptions | None = None, *, force: bool = False
+) -> ConvertReport:
     """Convert ``bag_path`` into the TUM RGB-D sequence directory ``out``.
 
     Returns:
@@ -156,68 +161,107 @@ def convert_bag(bag_path: Path, out: Path, options: ConvertOptions | None = None
         depth_cam, t_thermal_depth = _depth_geometry(bag, choice, opts, tf)
         window = _window(bag, opts)
         report = ConvertReport(
-            sequence=str(out), bag=str(bag_path),
-            topics={'thermal': choice.thermal, 'thermal_info': choice.thermal_info,
-                    'depth': choice.depth, 'depth_info': choice.depth_info,
-                    'groundtruth': choice.gt, 'tf_static': choice.tf_static},
+            sequence=str(out),
+            bag=str(bag_path),
+            topics={
+                'thermal': choice.thermal,
+                'thermal_info': choice.thermal_info,
+                'depth': choice.depth,
+                'depth_info': choice.depth_info,
+                'groundtruth': choice.gt,
+                'tf_static': choice.tf_static,
+            },
             salvage=bag.salvage_note,
         )
         gt = _groundtruth(bag, choice, opts, tf, window) if choice.gt else None
 
         nuc = NucDetector()
-        assoc: StreamAssociator[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]],
-                                npt.NDArray[np.float32]] = StreamAssociator(max_dt=opts.max_dt)
+        assoc: StreamAssociator[
+            tuple[npt.NDArray[Any], npt.NDArray[np.uint8]], npt.NDArray[np.float32]
+        ] = StreamAssociator(max_dt=opts.max_dt)
         dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
         stamps: list[float] = []
-        with SequenceWriter(out, force=force, depth_factor=opts.depth_factor,
-                            keep_raw=opts.keep_raw, workers=opts.workers) as seq:
+        with SequenceWriter(
+            out,
+            force=force,
+            depth_factor=opts.depth_factor,
+            keep_raw=opts.keep_raw,
+            workers=opts.workers,
+        ) as seq:
+            # Registration and handing frames to the writer run on one background thread
+            # (numpy and OpenCV release the GIL), overlapping with reading and refining.
+            stage = _Background(depth=4)
 
-            def emit(pairs: list[Pair[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]],
-                                      npt.NDArray[np.float32]]]) -> None:
+            def write(
+                stamp: float,
+                raw: npt.NDArray[Any],
+                image: npt.NDArray[np.uint8],
+                depth_src: npt.NDArray[np.float32] | None,
+            ) -> None:
+                depth = None
+                if depth_src is not None and depth_cam is not None:
+                    depth = register_depth(
+                        depth_src,
+                        source=depth_cam,
+                        target=thermal_cam,
+                        t_target_source=t_thermal_depth,
+                    )
+                seq.add(stamp, image, depth, raw if opts.keep_raw else None)
+
+            def emit(
+                pairs: list[
+                    Pair[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]], npt.NDArray[np.float32]]
+                ],
+            ) -> None:
                 for pair in pairs:
                     raw, image = pair.item
                     if opts.depth == 'sensor' and pair.other is None:
                         dropped['no_depth'] += 1
                         continue
-                    depth = None
-                    if pair.other is not None and depth_cam is not None:
-                        depth = register_depth(pair.other, source=depth_cam, target=thermal_cam,
-                                               t_target_source=t_thermal_depth)
-                    seq.add(pair.stamp_s, image, depth, raw if opts.keep_raw else None)
+                    stage.submit(write, pair.stamp_s, raw, image, pair.other)
                     stamps.append(pair.stamp_s)
 
             topics = [choice.thermal] + ([choice.depth] if choice.depth else [])
             total = bag.topics[choice.thermal].count + (
-                bag.topics[choice.depth].count if choice.depth else 0)
-            thermal_index = 0
-            for topic, recv_ns, msg in progress(
-                bag.messages(topics, start_ns=window[0], end_ns=window[1]), total=total,
-                desc=f'convert {bag_path.name}',
-            ):
-                t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
-                if topic == choice.thermal:
-                    report.thermal_frames += 1
-                    raw = decode_image(msg, topic=topic)
-                    _check_thermal(raw, topic, thermal_cam)
-                    status = nuc.update(raw, t)
-                    if status.event is not None:
-                        refiner.reset()  # the offset jumped: re-acquire the range now
-                    if status.frozen:
-                        dropped['ffc_frozen'] += 1
-                        continue
-                    gray = refiner(raw)
-                    thermal_index += 1
-                    if (thermal_index - 1) % opts.every:
-                        dropped['every'] += 1
-                        continue
-                    image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
-                    emit(assoc.push_master(t, (raw, image)))
-                else:
-                    report.depth_frames += 1
-                    emit(assoc.push_other(t, _depth_metres(msg, topic)))
-            emit(assoc.finish())
+                bag.topics[choice.depth].count if choice.depth else 0
+            )
+            try:
+                thermal_index = 0
+                for topic, recv_ns, msg in progress(
+                    bag.messages(topics, start_ns=window[0], end_ns=window[1]),
+                    total=total,
+                    desc=f'convert {bag_path.name}',
+                ):
+                    t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
+                    if topic == choice.thermal:
+                        report.thermal_frames += 1
+                        raw = decode_image(msg, topic=topic)
+                        _check_thermal(raw, topic, thermal_cam)
+                        status = nuc.update(raw, t)
+                        if status.event is not None:
+                            refiner.reset()  # the offset jumped: re-acquire the range now
+                        if status.frozen:
+                            dropped['ffc_frozen'] += 1
+                            continue
+                        gray = refiner(raw)
+                        thermal_index += 1
+                        if (thermal_index - 1) % opts.every:
+                            dropped['every'] += 1
+                            continue
+                        image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
+                        emit(assoc.push_master(t, (raw, image)))
+                    else:
+                        report.depth_frames += 1
+                        emit(assoc.push_other(t, _depth_metres(msg, topic)))
+                emit(assoc.finish())
+            except BaseException:
+                stage.abort()  # nothing may still write into the partial directory
+                raise
+            stage.drain()
             if not stamps:
-                msg = (f'{bag_path}: no thermal frame could be written ({_why_empty(report, dropped)})')
+                msg = (
+                    f'{bag_path}: no thermal frame could be written ({_why_empty(report, dropped)})'
+                )
                 raise InputError(msg)
             report.frames_written = len(stamps)
             report.span_s = (stamps[0], stamps[-1])
@@ -229,9 +273,10 @@ def convert_bag(bag_path: Path, out: Path, options: ConvertOptions | None = None
             if gt is not None:
                 report.groundtruth_poses = _write_groundtruth(seq, gt, stamps, choice)
             fps = _frame_rate(stamps)
-            seq.write_text('orbslam3.yaml', orbslam3_settings(
-                thermal_cam, fps=fps, depth_factor=opts.depth_factor,
-                rgb=False))
+            seq.write_text(
+                'orbslam3.yaml',
+                orbslam3_settings(thermal_cam, fps=fps, depth_factor=opts.depth_factor, rgb=False),
+            )
             report.wall_s = time.perf_counter() - started
             seq.write_json('thermbench.json', _provenance(report, opts, thermal_cam, fps))
     log.info('converted %s: %d frames', bag_path, report.frames_written)
@@ -239,6 +284,32 @@ def convert_bag(bag_path: Path, out: Path, options: ConvertOptions | None = None
 
 
 # -- pieces ---------------------------------------------------------------------------------
+
+
+class _Background:
+    """One worker thread with a bounded queue; the first failure re-raises in the caller."""
+
+    def __init__(self, *, depth: int) -> None:
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix='convert')
+        self._pending: deque[Future[None]] = deque()
+        self._depth = depth
+
+    def submit(self, fn: Callable[..., None], *args: Any) -> None:
+        while self._pending and (self._pending[0].done() or len(self._pending) >= self._depth):
+            self._pending.popleft().result()
+        self._pending.append(self._pool.submit(fn, *args))
+
+    def abort(self) -> None:
+        """Wait for what is running and drop the rest, keeping the caller's exception."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pending.clear()
+
+    def drain(self) -> None:
+        try:
+            while self._pending:
+                self._pending.popleft().result()
+        finally:
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _check_options(opts: ConvertOptions) -> None:
@@ -283,29 +354,36 @@ def _thermal_intrinsics(bag: Bag, choice: TopicChoice, opts: ConvertOptions) -> 
     if opts.intrinsics is not None:
         cam = read_intrinsics(opts.intrinsics)
     elif choice.thermal_info is not None:
-        cam = camera_info_to_intrinsics(_first_message(bag, choice.thermal_info),
-                                        topic=choice.thermal_info)
+        cam = camera_info_to_intrinsics(
+            _first_message(bag, choice.thermal_info), topic=choice.thermal_info
+        )
     else:
-        msg = (f'thermal topic {choice.thermal} has no camera_info beside it; pass '
-               '--intrinsics FILE (a ROS camera_calibration YAML)')
+        msg = (
+            f'thermal topic {choice.thermal} has no camera_info beside it; pass '
+            '--intrinsics FILE (a ROS camera_calibration YAML)'
+        )
         raise InputError(msg)
     info = bag.topics[str(choice.thermal)]
     if info.width is not None and (info.width, info.height) != (cam.width, cam.height):
-        msg = (f'thermal images on {choice.thermal} are {info.width}x{info.height} but the '
-               f'intrinsics say {cam.width}x{cam.height}; pass matching --intrinsics')
+        msg = (
+            f'thermal images on {choice.thermal} are {info.width}x{info.height} but the '
+            f'intrinsics say {cam.width}x{cam.height}; pass matching --intrinsics'
+        )
         raise InputError(msg)
     return cam
 
 
-def _depth_geometry(bag: Bag, choice: TopicChoice, opts: ConvertOptions,
-                    tf: StaticTransforms) -> tuple[Intrinsics | None, FloatArray]:
+def _depth_geometry(
+    bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: StaticTransforms
+) -> tuple[Intrinsics | None, FloatArray]:
     if opts.depth == 'none' or choice.depth is None:
         return None, np.eye(4)
     if choice.depth_info is None:
         msg = f'depth topic {choice.depth} has no camera_info beside it; record it too'
         raise InputError(msg)
-    depth_cam = camera_info_to_intrinsics(_first_message(bag, choice.depth_info),
-                                          topic=choice.depth_info)
+    depth_cam = camera_info_to_intrinsics(
+        _first_message(bag, choice.depth_info), topic=choice.depth_info
+    )
     if opts.extrinsics is not None:
         return depth_cam, read_extrinsics(opts.extrinsics)
     thermal_frame = bag.topics[str(choice.thermal)].frame_id or ''
@@ -315,8 +393,10 @@ def _depth_geometry(bag: Bag, choice: TopicChoice, opts: ConvertOptions,
     try:
         return depth_cam, tf.lookup(target=thermal_frame, source=depth_frame)
     except InputError as err:
-        msg = (f'no transform from the depth frame {depth_frame!r} to the thermal frame '
-               f'{thermal_frame!r} in tf_static ({err}); pass --extrinsics FILE')
+        msg = (
+            f'no transform from the depth frame {depth_frame!r} to the thermal frame '
+            f'{thermal_frame!r} in tf_static ({err}); pass --extrinsics FILE'
+        )
         raise InputError(msg) from None
 
 
@@ -325,8 +405,10 @@ def _check_thermal(raw: npt.NDArray[Any], topic: str, cam: Intrinsics) -> None:
         msg = f'thermal topic {topic} carries colour images; thermbench needs mono16 or mono8'
         raise InputError(msg)
     if raw.shape != (cam.height, cam.width):
-        msg = (f'a thermal frame on {topic} is {raw.shape[1]}x{raw.shape[0]}, the camera '
-               f'{cam.width}x{cam.height}; the stream changed size')
+        msg = (
+            f'a thermal frame on {topic} is {raw.shape[1]}x{raw.shape[0]}, the camera '
+            f'{cam.width}x{cam.height}; the stream changed size'
+        )
         raise InputError(msg)
 
 
@@ -343,8 +425,10 @@ def _depth_metres(msg: Any, topic: str) -> npt.NDArray[np.float32]:
         # REP 118: NaN and infinities mean "no return", not an error.
         metres[~np.isfinite(metres)] = 0.0
         if np.any(metres < 0):
-            msg_ = (f'depth topic {topic} holds negative depth (min {metres.min():.3f} m); '
-                    'depth must be metres in front of the camera')
+            msg_ = (
+                f'depth topic {topic} holds negative depth (min {metres.min():.3f} m); '
+                'depth must be metres in front of the camera'
+            )
             raise InputError(msg_)
     return metres
 
@@ -355,8 +439,13 @@ class _Groundtruth:
     poses: list[FloatArray]
 
 
-def _groundtruth(bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: StaticTransforms,
-                 window: tuple[int | None, int | None]) -> _Groundtruth:
+def _groundtruth(
+    bag: Bag,
+    choice: TopicChoice,
+    opts: ConvertOptions,
+    tf: StaticTransforms,
+    window: tuple[int | None, int | None],
+) -> _Groundtruth:
     """Ground-truth poses of the thermal optical frame in the world (camera-to-world)."""
     topic = str(choice.gt)
     msgtype = bag.topics[topic].msgtype
@@ -364,8 +453,10 @@ def _groundtruth(bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: Static
     stamps: list[float] = []
     poses: list[FloatArray] = []
     if msgtype not in POSE_TYPES:
-        msg_ = (f'ground-truth topic {topic} is {msgtype}, not a pose; pick a PoseStamped, '
-                'Odometry or TransformStamped topic with --gt-topic')
+        msg_ = (
+            f'ground-truth topic {topic} is {msgtype}, not a pose; pick a PoseStamped, '
+            'Odometry or TransformStamped topic with --gt-topic'
+        )
         raise InputError(msg_)
     tracked: str | None = opts.gt_frame
     for _, recv_ns, msg in bag.messages([topic], start_ns=window[0], end_ns=window[1]):
@@ -375,8 +466,10 @@ def _groundtruth(bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: Static
         stamps.append(t)
         poses.append(pose_message_to_matrix(msg, msgtype=msgtype))
     if tracked is None:
-        msg_ = (f'ground-truth topic {topic} has no message in the converted time window; '
-                'check --start/--end or pick another --gt-topic')
+        msg_ = (
+            f'ground-truth topic {topic} has no message in the converted time window; '
+            'check --start/--end or pick another --gt-topic'
+        )
         raise InputError(msg_)
     if tracked == thermal_frame:
         t_body_thermal = np.eye(4)
@@ -384,13 +477,14 @@ def _groundtruth(bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: Static
         try:
             t_body_thermal = tf.lookup(target=tracked, source=thermal_frame)
         except InputError as err:
-            msg_ = (f'ground truth on {topic} tracks frame {tracked!r}, but tf_static has no '
-                    f'chain from it to the thermal frame {thermal_frame!r} ({err}); pass '
-                    '--gt-frame or record tf_static')
+            msg_ = (
+                f'ground truth on {topic} tracks frame {tracked!r}, but tf_static has no '
+                f'chain from it to the thermal frame {thermal_frame!r} ({err}); pass '
+                '--gt-frame or record tf_static'
+            )
             raise InputError(msg_) from None
     order = np.argsort(stamps, kind='stable')
-    return _Groundtruth(np.asarray(stamps)[order],
-                        [poses[i] @ t_body_thermal for i in order])
+    return _Groundtruth(np.asarray(stamps)[order], [poses[i] @ t_body_thermal for i in order])
 
 
 def _tracked_frame(msg: Any, msgtype: str, thermal_frame: str, tf: StaticTransforms) -> str:
@@ -401,21 +495,29 @@ def _tracked_frame(msg: Any, msgtype: str, thermal_frame: str, tf: StaticTransfo
     return tf.root(thermal_frame)
 
 
-def _write_groundtruth(seq: SequenceWriter, gt: _Groundtruth, stamps: list[float],
-                       choice: TopicChoice) -> int:
+def _write_groundtruth(
+    seq: SequenceWriter, gt: _Groundtruth, stamps: list[float], choice: TopicChoice
+) -> int:
     lo, hi = stamps[0], stamps[-1]
     keep = (gt.stamps_s >= lo - 0.05) & (gt.stamps_s <= hi + 0.05)
     if not np.any(keep):
-        msg = (f'ground-truth topic {choice.gt} spans {gt.stamps_s[0]:.3f}..'
-               f'{gt.stamps_s[-1]:.3f} s but the thermal frames {lo:.3f}..{hi:.3f} s: no '
-               'overlap in time; check --stamp, or pick another --gt-topic'
-               if len(gt.stamps_s) else f'ground-truth topic {choice.gt} is empty')
+        msg = (
+            f'ground-truth topic {choice.gt} spans {gt.stamps_s[0]:.3f}..'
+            f'{gt.stamps_s[-1]:.3f} s but the thermal frames {lo:.3f}..{hi:.3f} s: no '
+            'overlap in time; check --stamp, or pick another --gt-topic'
+            if len(gt.stamps_s)
+            else f'ground-truth topic {choice.gt} is empty'
+        )
         raise InputError(msg)
-    lines = ['# ground truth trajectory', f'# thermal optical frame, from {choice.gt}',
-             '# timestamp tx ty tz qx qy qz qw']
+    lines = [
+        '# ground truth trajectory',
+        f'# thermal optical frame, from {choice.gt}',
+        '# timestamp tx ty tz qx qy qz qw',
+    ]
     count = 0
-    for t, pose in zip(gt.stamps_s[keep], [p for p, k in zip(gt.poses, keep, strict=True) if k],
-                       strict=True):
+    for t, pose in zip(
+        gt.stamps_s[keep], [p for p, k in zip(gt.poses, keep, strict=True) if k], strict=True
+    ):
         tr, q = matrix_to_pose(pose)
         lines.append(f'{t:.6f} ' + ' '.join(f'{v:.9f}' for v in (*tr, *q)))
         count += 1
@@ -433,13 +535,16 @@ def _why_empty(report: ConvertReport, dropped: dict[str, int]) -> str:
     if report.thermal_frames == 0:
         return 'no thermal message in the selected time window'
     if dropped['no_depth']:
-        return (f'none of {report.thermal_frames} thermal frames has a depth frame within '
-                '--max-dt; raise --max-dt, check --stamp, or use --depth none')
+        return (
+            f'none of {report.thermal_frames} thermal frames has a depth frame within '
+            '--max-dt; raise --max-dt, check --stamp, or use --depth none'
+        )
     return ', '.join(f'{k}: {v}' for k, v in dropped.items() if v)
 
 
-def _provenance(report: ConvertReport, opts: ConvertOptions, cam: Intrinsics,
-                fps: float) -> dict[str, Any]:
+def _provenance(
+    report: ConvertReport, opts: ConvertOptions, cam: Intrinsics, fps: float
+) -> dict[str, Any]:
     options = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(opts).items()}
     return {
         'thermbench': __version__,

@@ -127,16 +127,21 @@ class StreamAssociator(Generic[A, B]):
     def _ready(self, t: float) -> bool:
         # The partner search needs the other stream up to t + max_dt; confirming that the
         # partner has no closer master needs the master stream up to t + 2 max_dt.
-        other_done = (self._other_seen >= t + self.max_dt
-                      or self._master_seen >= t + LATENCY_HORIZON_S)
-        master_done = (self._master_seen >= t + 2 * self.max_dt
-                       or self._other_seen >= t + LATENCY_HORIZON_S)
+        other_done = (
+            self._other_seen >= t + self.max_dt or self._master_seen >= t + LATENCY_HORIZON_S
+        )
+        master_done = (
+            self._master_seen >= t + 2 * self.max_dt or self._other_seen >= t + LATENCY_HORIZON_S
+        )
         return other_done and master_done
 
     def _partner(self, head: _Slot[A]) -> _Slot[B] | None:
         t = head.stamp_s
-        best = min((s for s in self._other if abs(s.stamp_s - t) <= self.max_dt),
-                   key=lambda s: abs(s.stamp_s - t), default=None)
+        best = min(
+            (s for s in self._other if abs(s.stamp_s - t) <= self.max_dt),
+            key=lambda s: abs(s.stamp_s - t),
+            default=None,
+        )
         # Mutual: no master frame, settled or pending, is closer to this partner (on a
         # tie the earlier master has claimed it already).
         if best is None or best.claimed:
@@ -156,8 +161,9 @@ class StreamAssociator(Generic[A, B]):
                 self.stats.other_unmatched += 1
 
 
-def _insert(queue: deque[_Slot[A]], stamp: float, item: A, *, floor: float,
-            stats: SyncStats) -> bool:
+def _insert(
+    queue: deque[_Slot[A]], stamp: float, item: A, *, floor: float, stats: SyncStats
+) -> bool:
     """Insert in stamp order; False (and counted) for duplicates and settled-past stamps."""
     if stamp <= floor:
         stats.out_of_order += 1
@@ -174,12 +180,15 @@ def _insert(queue: deque[_Slot[A]], stamp: float, item: A, *, floor: float,
     return True
 
 
-def associate(master_s: list[float], other_s: list[float], *, max_dt: float,
-              offset_s: float = 0.0) -> list[int | None]:
+def associate(
+    master_s: list[float], other_s: list[float], *, max_dt: float, offset_s: float = 0.0
+) -> list[int | None]:
     """Index of each master stamp's partner in ``other_s`` (None for none); non-streaming."""
     assoc: StreamAssociator[int, int] = StreamAssociator(max_dt=max_dt, offset_s=offset_s)
-    events = sorted([(t, 0, i) for i, t in enumerate(master_s)]
-                    + [(t + offset_s, 1, i) for i, t in enumerate(other_s)])
+    events = sorted(
+        [(t, 0, i) for i, t in enumerate(master_s)]
+        + [(t + offset_s, 1, i) for i, t in enumerate(other_s)]
+    )
     pairs: list[Pair[int, int]] = []
     for _, kind, i in events:
         if kind == 0:

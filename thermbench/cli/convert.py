@@ -13,9 +13,11 @@ from thermbench.thermal.refine import DEFAULT_REFINE, REFINE_METHODS
 def register(sub: Any) -> None:
     """Add ``convert`` and its ``bag`` subcommand."""
     parent: argparse.ArgumentParser = sub.add_parser(
-        'convert', help='convert recordings into TUM RGB-D sequences for ORB-SLAM3')
-    kinds = parent.add_subparsers(dest='kind', metavar='KIND', required=True,
-                                  parser_class=type(parent))
+        'convert', help='convert recordings into TUM RGB-D sequences for ORB-SLAM3'
+    )
+    kinds = parent.add_subparsers(
+        dest='kind', metavar='KIND', required=True, parser_class=type(parent)
+    )
     methods = '; '.join(f'{name}: {text}' for name, text in REFINE_METHODS.items())
     p: argparse.ArgumentParser = kinds.add_parser(
         'bag',
@@ -30,37 +32,69 @@ def register(sub: Any) -> None:
     topics.add_argument('--thermal-topic', metavar='TOPIC')
     topics.add_argument('--depth-topic', metavar='TOPIC')
     topics.add_argument('--gt-topic', metavar='TOPIC', help="ground truth; 'none' leaves it out")
-    topics.add_argument('--gt-frame', metavar='FRAME',
-                        help='the tf frame a PoseStamped ground truth tracks (default: the '
-                        'root of the tf_static tree above the thermal camera)')
+    topics.add_argument(
+        '--gt-frame',
+        metavar='FRAME',
+        help='the tf frame a PoseStamped ground truth tracks (default: the '
+        'root of the tf_static tree above the thermal camera)',
+    )
     timing = p.add_argument_group('time')
-    timing.add_argument('--stamp', choices=('header', 'bag'), default='header',
-                        help='header stamps (default) or bag receive times')
+    timing.add_argument(
+        '--stamp',
+        choices=('header', 'bag'),
+        default='header',
+        help='header stamps (default) or bag receive times',
+    )
     timing.add_argument('--start', type=float, metavar='S', help='seconds from the bag start')
     timing.add_argument('--end', type=float, metavar='S', help='seconds from the bag start')
-    timing.add_argument('--every', type=int, default=1, metavar='N',
-                        help='keep every N-th thermal frame')
-    timing.add_argument('--max-dt', type=float, default=0.02, metavar='S',
-                        help='largest thermal-depth stamp difference (default 0.02)')
+    timing.add_argument(
+        '--every', type=int, default=1, metavar='N', help='keep every N-th thermal frame'
+    )
+    timing.add_argument(
+        '--max-dt',
+        type=float,
+        default=0.02,
+        metavar='S',
+        help='largest thermal-depth stamp difference (default 0.02)',
+    )
     image = p.add_argument_group('thermal image')
-    image.add_argument('--refine', default=DEFAULT_REFINE, metavar='METHOD[+METHOD]',
-                       help=f'refinement chain (default {DEFAULT_REFINE}). {methods}')
+    image.add_argument(
+        '--refine',
+        default=DEFAULT_REFINE,
+        metavar='METHOD[+METHOD]',
+        help=f'refinement chain (default {DEFAULT_REFINE}). {methods}',
+    )
     image.add_argument('--colormap', metavar='NAME', help='colour-map the refined image')
-    image.add_argument('--keep-raw', action='store_true',
-                       help='also write the 16-bit frames to thermal_raw/')
-    image.add_argument('--intrinsics', type=Path, metavar='FILE',
-                       help='thermal camera calibration (ROS camera_calibration YAML), when '
-                       'the bag has no camera_info')
+    image.add_argument(
+        '--keep-raw', action='store_true', help='also write the 16-bit frames to thermal_raw/'
+    )
+    image.add_argument(
+        '--intrinsics',
+        type=Path,
+        metavar='FILE',
+        help='thermal camera calibration (ROS camera_calibration YAML), when '
+        'the bag has no camera_info',
+    )
     depth = p.add_argument_group('depth')
-    depth.add_argument('--depth', choices=('sensor', 'none'), default='sensor',
-                       help='sensor: RGB-D depth re-projected into the thermal camera')
-    depth.add_argument('--depth-factor', type=float, default=5000.0,
-                       help='depth PNG value per metre (default 5000, as TUM)')
-    depth.add_argument('--extrinsics', type=Path, metavar='FILE',
-                       help='T_thermal_depth (YAML/JSON translation + rotation), instead of '
-                       'tf_static')
-    p.add_argument('--salvage', action='store_true',
-                   help='read a truncated MCAP up to the break')
+    depth.add_argument(
+        '--depth',
+        choices=('sensor', 'none'),
+        default='sensor',
+        help='sensor: RGB-D depth re-projected into the thermal camera',
+    )
+    depth.add_argument(
+        '--depth-factor',
+        type=float,
+        default=5000.0,
+        help='depth PNG value per metre (default 5000, as TUM)',
+    )
+    depth.add_argument(
+        '--extrinsics',
+        type=Path,
+        metavar='FILE',
+        help='T_thermal_depth (YAML/JSON translation + rotation), instead of tf_static',
+    )
+    p.add_argument('--salvage', action='store_true', help='read a truncated MCAP up to the break')
     p.add_argument('--workers', type=int, default=2, help='PNG encoding threads (default 2)')
     p.add_argument('--force', action='store_true', help='replace OUT if it exists')
     p.set_defaults(run=run)
@@ -69,18 +103,32 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Convert and print a summary."""
     options = ConvertOptions(
-        thermal_topic=args.thermal_topic, depth_topic=args.depth_topic, gt_topic=args.gt_topic,
-        gt_frame=args.gt_frame, stamp=args.stamp, start_s=args.start, end_s=args.end,
-        every=args.every, max_dt=args.max_dt, refine=args.refine, colormap=args.colormap,
-        depth=args.depth, depth_factor=args.depth_factor, intrinsics=args.intrinsics,
-        extrinsics=args.extrinsics, keep_raw=args.keep_raw, salvage=args.salvage,
+        thermal_topic=args.thermal_topic,
+        depth_topic=args.depth_topic,
+        gt_topic=args.gt_topic,
+        gt_frame=args.gt_frame,
+        stamp=args.stamp,
+        start_s=args.start,
+        end_s=args.end,
+        every=args.every,
+        max_dt=args.max_dt,
+        refine=args.refine,
+        colormap=args.colormap,
+        depth=args.depth,
+        depth_factor=args.depth_factor,
+        intrinsics=args.intrinsics,
+        extrinsics=args.extrinsics,
+        keep_raw=args.keep_raw,
+        salvage=args.salvage,
         workers=args.workers,
     )
     report = convert_bag(args.bag, args.out, options, force=args.force)
     drops = ', '.join(f'{k} {v}' for k, v in report.dropped.items() if v) or 'none'
-    print(f'wrote {args.out}: {report.frames_written} frames from {report.thermal_frames} '
-          f'thermal ({drops} dropped), {len(report.nuc_events)} FFC, '
-          f'{report.groundtruth_poses} ground-truth poses, {report.wall_s:.1f} s')
+    print(
+        f'wrote {args.out}: {report.frames_written} frames from {report.thermal_frames} '
+        f'thermal ({drops} dropped), {len(report.nuc_events)} FFC, '
+        f'{report.groundtruth_poses} ground-truth poses, {report.wall_s:.1f} s'
+    )
     if report.salvage:
         print(f'salvage: {report.salvage}')
     return 0

@@ -45,7 +45,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Print the summary; BagError/InputError reach the caller for a damaged bag."""
     with open_bag(args.bag, salvage=args.salvage) as bag:
-        topics = bag.topics
+        topics = bag.scan()
         survey = survey_topics(topics)
         if args.json:
             json.dump(_as_json(bag, survey), sys.stdout, indent=2)

@@ -8,11 +8,13 @@ outside its field of view, its holes) stay 0.
 
 The thermal image is often finer than the depth image's footprint on it (160x128 thermal
 from 128x96 depth, or a 50 degree thermal lens against a 69 degree depth camera: about
-1.5 to 1.9 thermal pixels per depth pixel), so each depth pixel is splatted over the
-thermal pixels its footprint covers. The footprint reaches halfway to each neighbour on
-the same surface; where the neighbour is across a depth discontinuity the footprint is
-mirrored from the other side (or, failing that, taken from the local magnification at the
-pixel's own depth), so no depth is ever spread across an occlusion boundary.
+1.5 to 1.9 thermal pixels per depth pixel), so each depth pixel is splatted over a small
+block of thermal pixels, as wide as the spacing of neighbouring depth pixels on the thermal
+image (measured on the frame itself), and z-buffered. Within a block the depth is the
+splatted pixel's own; a surface grows by at most half a thermal pixel at an occlusion
+boundary, and a far surface never shows through a near one. (An earlier version
+interpolated depth across exact footprints: ten times the accuracy the sensor has, at five
+times the cost; sensor depth noise is about 1 %.)
 
 Lens distortion: ``plumb_bob`` and ``equidistant`` coefficients are honoured on both
 sides (source pixels undistorted with OpenCV, target pixels distorted with the forward
@@ -41,9 +43,12 @@ F32 = npt.NDArray[np.float32]
 #: Neighbouring depth pixels more than this fraction apart are different surfaces. The
 #: simulated RealSense (and a real one) already drops steps above 10 % as edges.
 MAX_STEP = 0.1
-#: Footprints are widened by this much (target pixels) on every side, so rounding and the
-#: small rotation between the cameras cannot open hairline gaps between neighbours.
-MARGIN_PX = 0.05
+#: Neighbours this little over one target pixel apart still get 1-pixel splats: the
+#: exact pass fills those (a 1:1 registration stays 1:1).
+SLACK_PX = 0.02
+#: Largest splat block (target pixels per side): beyond this the target is so much finer
+#: than the depth camera that blocks would only smear.
+MAX_BLOCK = 8
 #: Nearest depth a target camera can see (metres); anything closer is behind it.
 NEAR_M = 1e-3
 
@@ -127,43 +132,82 @@ def _project(x: F32, y: F32, z: F32, camera: Intrinsics) -> tuple[F32, F32]:
     return u, v
 
 
-def _half_steps(
-    fields: tuple[F32, ...], z: F32, valid: npt.NDArray[np.bool_], axis: int
-) -> tuple[list[tuple[F32, F32]], npt.NDArray[np.bool_]]:
-    """Half the change of each field towards the previous and the next pixel along ``axis``.
+def _block_size(pu: F32, pv: F32, zt: F32, valid: npt.NDArray[np.bool_]) -> tuple[int, int]:
+    """Splat size (target pixels along u and v) that leaves no gap between neighbours.
 
-    ``fields`` are per-source-pixel quantities in the target (u, v, depth). Returns, per
-    field, (towards previous, towards next), and ``ok``. A side whose neighbour is missing
-    or on another surface (depth step above ``MAX_STEP``) mirrors the other side; ``ok``
-    is False where neither side is continuous (those hold 0 until the fallback).
+    The spacing of neighbouring source pixels on one surface in the target image is the
+    magnification; a block as wide as its largest value (plus what the other axis adds
+    when the cameras are rotated) covers every target pixel between them.
     """
-    lo = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1), slice(None))
-    hi = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None), slice(None))
-    z_lo, z_hi = z[lo], z[hi]
-    # cont[k]: pixels k and k + 1 along the axis are on one surface.
-    cont = (
-        valid[lo]
-        & valid[hi]
-        & (np.abs(z_hi - z_lo) <= np.float32(MAX_STEP) * np.minimum(z_lo, z_hi))
-    )
-    has_n = np.zeros(z.shape, dtype=bool)
-    has_p = np.zeros(z.shape, dtype=bool)
-    has_n[lo] = cont  # pixel k's next neighbour is pair k
-    has_p[hi] = cont  # pixel k + 1's previous neighbour is pair k
-    no_p, no_n = ~has_p, ~has_n
-    out: list[tuple[F32, F32]] = []
-    for field in fields:
-        half = (field[hi] - field[lo]) * np.float32(0.5)
-        nxt = np.zeros(z.shape, dtype=np.float32)
-        prv = np.zeros(z.shape, dtype=np.float32)
-        nxt[lo] = half
-        np.negative(half, out=prv[hi])
-        # The surface goes on as it does on the known side (where neither side is known,
-        # both stay at the mirror of 0 and ``ok`` says so).
-        np.copyto(prv, -nxt, where=no_p)
-        np.copyto(nxt, -prv, where=no_n)
-        out.append((prv, nxt))
-    return out, has_p | has_n
+
+    def surface_steps(field: F32, axis: int) -> F32:
+        a = (slice(None), slice(1, None)) if axis == 1 else (slice(1, None), slice(None))
+        b = (slice(None), slice(None, -1)) if axis == 1 else (slice(None, -1), slice(None))
+        # Steps across depth edges are parallax, not magnification: leave them out.
+        same = (
+            valid[a]
+            & valid[b]
+            & (np.abs(zt[a] - zt[b]) <= np.float32(MAX_STEP) * np.minimum(zt[a], zt[b]))
+        )
+        # Every 16th row is plenty for a percentile, at a fraction of the cost.
+        steps: F32 = np.abs(field[a][::16] - field[b][::16])[same[::16]]
+        return steps
+
+    sizes = []
+    for field in (pu, pv):
+        along = [surface_steps(field, axis) for axis in (1, 0)]
+        # A high percentile, not the maximum: a few steps on steep, far surfaces must not
+        # blow up the block for the whole frame (they get hairline gaps at worst).
+        step = sum(float(np.percentile(x, 99.5)) if x.size else 0.0 for x in along)
+        sizes.append(int(np.clip(np.ceil(step - SLACK_PX), 1, MAX_BLOCK)))
+    return sizes[0], sizes[1]
+
+
+def _close_hairlines(zbuf: F32) -> F32:
+    """Fill one-pixel gaps between two samples of one surface (rounding at 1:1 scale)."""
+    out = zbuf.copy()
+    for axis in (1, 0):
+        prev = np.roll(zbuf, 1, axis=axis)
+        nxt = np.roll(zbuf, -1, axis=axis)
+        edge = np.zeros(zbuf.shape, dtype=bool)
+        if axis == 1:
+            edge[:, 0] = edge[:, -1] = True
+        else:
+            edge[0, :] = edge[-1, :] = True
+        with np.errstate(invalid='ignore'):
+            gap = (
+                np.isinf(zbuf)
+                & np.isfinite(prev)
+                & np.isfinite(nxt)
+                & ~edge
+                & (np.abs(prev - nxt) <= np.float32(MAX_STEP) * np.minimum(prev, nxt))
+            )
+        out[gap] = np.minimum(out[gap], np.float32(0.5) * (prev[gap] + nxt[gap]))
+    return out
+
+
+def _splat(  # noqa: PLR0917 - one call site per pass, all positions are array/size pairs
+    zbuf: F32,
+    u0: npt.NDArray[np.int64],
+    v0: npt.NDArray[np.int64],
+    z: F32,
+    kx: int,
+    ky: int,
+    width: int,
+    height: int,
+) -> None:
+    """z-buffer (keep the minimum) kx x ky blocks with top-left corners (u0, v0) into zbuf."""
+    # Into a buffer padded by one block on every side, so no offset needs a bounds check.
+    keep = (u0 > -kx) & (u0 < width) & (v0 > -ky) & (v0 < height)
+    pad_w = width + 2 * kx
+    base = (v0[keep] + ky) * pad_w + (u0[keep] + kx)
+    zk = z[keep]
+    padded = np.full((height + 2 * ky) * pad_w, np.inf, dtype=np.float32)
+    for dv in range(ky):
+        for du in range(kx):
+            np.minimum.at(padded, base + (dv * pad_w + du), zk)
+    inner = padded.reshape(height + 2 * ky, pad_w)[ky : ky + height, kx : kx + width]
+    np.minimum(zbuf, inner.ravel(), out=zbuf)
 
 
 def register_depth(
@@ -207,92 +251,54 @@ def register_depth(
     tf = np.asarray(t_target_source, dtype=np.float64)
     r = tf[:3, :3].astype(np.float32)
     t = tf[:3, 3].astype(np.float32)
-
-    def to_target(x: F32, y: F32, zz: F32) -> tuple[F32, F32, F32]:
-        """Source-frame ray coordinates (x/z, y/z) at depth zz -> target u, v, depth."""
-        zt = zz * (r[2, 0] * x + r[2, 1] * y + r[2, 2]) + t[2]
-        zt = np.maximum(zt, np.float32(NEAR_M))
-        u, v = _project(
-            zz * (r[0, 0] * x + r[0, 1] * y + r[0, 2]) + t[0],
-            zz * (r[1, 0] * x + r[1, 1] * y + r[1, 2]) + t[1],
-            zt,
-            target,
+    # One (H, W) component at a time: no (H, W, 3) temporaries.
+    zt = z * (r[2, 0] * rx + r[2, 1] * ry + r[2, 2]) + t[2]
+    valid &= zt > np.float32(NEAR_M)  # behind the target camera
+    zt = np.where(valid, zt, np.float32(1.0))
+    pu, pv = _project(
+        z * (r[0, 0] * rx + r[0, 1] * ry + r[0, 2]) + t[0],
+        z * (r[1, 0] * rx + r[1, 1] * ry + r[1, 2]) + t[1],
+        zt,
+        target,
+    )
+    kx, ky = _block_size(pu, pv, zt, valid)
+    sel = np.nonzero(valid.ravel())[0]
+    fu, fv, depth_t = pu.ravel()[sel], pv.ravel()[sel], zt.ravel()[sel]
+    size = width * height
+    # Pass 1: every point on the pixel it lands on (its depth is right there). Pass 2:
+    # blocks as wide as the spacing of neighbours close the pinholes a finer target
+    # leaves. Where the blocks say a nearer surface covers a pixel, a pass-1 point there
+    # is a far surface seen through a pinhole of the near one, and the block depth wins.
+    exact = np.full(size, np.inf, dtype=np.float32)
+    # floor(x + 0.5), not rint: rint rounds halves to even and would pair up neighbours.
+    _splat(
+        exact,
+        np.floor(fu + np.float32(0.5)).astype(np.int64),
+        np.floor(fv + np.float32(0.5)).astype(np.int64),
+        depth_t,
+        1,
+        1,
+        width,
+        height,
+    )
+    if (kx, ky) == (1, 1):
+        blocks = _close_hairlines(exact.reshape(height, width)).ravel()
+    else:
+        blocks = np.full(size, np.inf, dtype=np.float32)
+        _splat(
+            blocks,
+            np.ceil(fu - np.float32(kx / 2)).astype(np.int64),
+            np.ceil(fv - np.float32(ky / 2)).astype(np.int64),
+            depth_t,
+            kx,
+            ky,
+            width,
+            height,
         )
-        return u, v, zt
-
-    # One (H, W) component at a time: no (H, W, 3) temporaries. Points at or behind the
-    # target's image plane are dropped first (to_target clamps them).
-    valid &= z * (r[2, 0] * rx + r[2, 1] * ry + r[2, 2]) + t[2] > np.float32(NEAR_M)
-    pu, pv, zt = to_target(rx, ry, np.where(valid, z, np.float32(1.0)))
-
-    # Per axis of the source image: half-steps (towards previous, next neighbour) of the
-    # target u, v and depth. The footprint reaches halfway to each neighbour.
-    steps = []
-    for axis, (dx, dy) in ((1, (1.0 / source.fx, 0.0)), (0, (0.0, 1.0 / source.fy))):
-        fields, ok = _half_steps((pu, pv, zt), z, valid, axis)
-        lonely = np.nonzero(valid & ~ok)
-        if len(lonely[0]):
-            # No neighbour on the same surface along this axis: use the magnification at
-            # the pixel's own depth (where a neighbour on a surface facing the source
-            # camera would land).
-            zl = z[lonely]
-            mu, mv, mz = to_target(rx[lonely] + np.float32(dx), ry[lonely] + np.float32(dy), zl)
-            for (prv, nxt), moved, here in zip(
-                fields, (mu, mv, mz), (pu[lonely], pv[lonely], zt[lonely]), strict=True
-            ):
-                half = (moved - here) * np.float32(0.5)
-                prv[lonely], nxt[lonely] = -half, half
-        steps.append(fields)
-    ((xu_p, xu_n), (xv_p, xv_n), (xz_p, xz_n)), ((yu_p, yu_n), (yv_p, yv_n), (yz_p, yz_n)) = steps
-
-    # The footprint's corners are the sums of one x and one y half-step, so its bounding
-    # box is the sum of the per-axis extremes (the cameras are nearly aligned, so the box
-    # is barely bigger than the footprint). Pixel centres c with lo <= c < hi are covered.
-    m = np.float32(MARGIN_PX)
-    x0 = np.ceil(pu + np.minimum(xu_p, xu_n) + np.minimum(yu_p, yu_n) - m)
-    x1 = np.ceil(pu + np.maximum(xu_p, xu_n) + np.maximum(yu_p, yu_n) + m)
-    y0 = np.ceil(pv + np.minimum(xv_p, xv_n) + np.minimum(yv_p, yv_n) - m)
-    y1 = np.ceil(pv + np.maximum(xv_p, xv_n) + np.maximum(yv_p, yv_n) + m)
-    zero = np.float32(0.0)
-    ix0 = np.clip(np.where(valid, x0, zero), 0, width).astype(np.int64).ravel()
-    iy0 = np.clip(np.where(valid, y0, zero), 0, height).astype(np.int64).ravel()
-    ix1 = np.clip(np.where(valid, x1, zero), 0, width).astype(np.int64).ravel()
-    iy1 = np.clip(np.where(valid, y1, zero), 0, height).astype(np.int64).ravel()
-    nx = np.maximum(ix1 - ix0, 0)
-    count = nx * np.maximum(iy1 - iy0, 0)  # invalid pixels cover nothing
-
-    # Depth varies across a footprint (a wall seen obliquely): its gradient in the target
-    # image, from the full steps J (target u, v per source pixel) and dz: g = J^-T dz.
-    ju_x, jv_x, dz_x = xu_n - xu_p, xv_n - xv_p, xz_n - xz_p
-    ju_y, jv_y, dz_y = yu_n - yu_p, yv_n - yv_p, yz_n - yz_p
-    det = ju_x * jv_y - ju_y * jv_x
-    good = valid & (np.abs(det) > np.float32(1e-6))
-    inv = np.where(good, np.float32(1.0) / np.where(good, det, np.float32(1.0)), zero)
-    gu = ((jv_y * dz_x - jv_x * dz_y) * inv).ravel()
-    gv = ((ju_x * dz_y - ju_y * dz_x) * inv).ravel()
-    u0, v0, z0 = pu.ravel(), pv.ravel(), zt.ravel()
-
-    # Expand every footprint into its pixels without a Python loop: repeat each sample by
-    # its pixel count and number the copies; then keep the nearest sample per pixel.
-    total = int(count.sum())
-    zbuf = np.full(width * height, np.inf, dtype=np.float32)
-    if total:
-        owner = np.repeat(np.arange(len(count)), count)
-        local = np.arange(total, dtype=np.int64) - (np.cumsum(count) - count)[owner]
-        nxo = nx[owner]
-        px = ix0[owner] + local % nxo
-        py = iy0[owner] + local // nxo
-        zo = z0[owner]
-        # float32 throughout: a float64 operand would put minimum.at on its slow path.
-        off_u = px.astype(np.float32) - u0[owner]
-        off_v = py.astype(np.float32) - v0[owner]
-        zi = zo + gu[owner] * off_u + gv[owner] * off_v
-        # Within a footprint depth stays within what its continuous neighbours allow.
-        step = np.float32(MAX_STEP) * zo
-        zi = np.clip(zi, zo - step, zo + step)
-        np.minimum.at(zbuf, py * width + px, zi)
-    zbuf[np.isinf(zbuf)] = 0.0
-    return zbuf.reshape(height, width)
+    keep_exact = np.isfinite(exact) & (exact <= blocks * np.float32(1 + MAX_STEP))
+    out = np.where(keep_exact, exact, blocks)
+    out[np.isinf(out)] = 0.0
+    return out.reshape(height, width)
 
 
 def depth_to_png(depth_m: npt.ArrayLike, factor: float = 5000.0) -> npt.NDArray[np.uint16]:

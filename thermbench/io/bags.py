@@ -178,6 +178,7 @@ class Bag:
         self._reader: AnyReader | None = None
         self._salvage: _McapSalvage | None = None
         self._topics: dict[str, TopicInfo] | None = None
+        self._scanned = False
         if salvage:
             self._salvage = _McapSalvage(storage)
             self._topics = self._scan()
@@ -258,18 +259,33 @@ class Bag:
 
     @property
     def topics(self) -> dict[str, TopicInfo]:
-        """Every topic by name, sorted by name.
+        """Every topic by name, sorted by name, from the bag's index (cheap).
 
-        Computed on first use by one pass over the bag's records, deserialising only the
-        first message of each image topic; that pass also proves the bag readable to the end.
+        Counts come from the index; each image topic's first message is read for its
+        encoding, size and frame. First/last times and rates are only known after
+        :meth:`scan` (``inspect`` uses it); a salvaged bag is always scanned.
+
+        Raises:
+            BagError: The bag is damaged where the first messages are.
+
+        """
+        if self._topics is None:
+            self._topics = self._index()
+        return self._topics
+
+    def scan(self) -> dict[str, TopicInfo]:
+        """Every topic with exact first/last receive times and rates: one pass over the bag.
+
+        The pass also proves the bag readable to the end.
 
         Raises:
             BagError: The bag is damaged somewhere.
 
         """
-        if self._topics is None:
+        if self._salvage is None and not self._scanned:
             self._topics = self._scan()
-        return self._topics
+            self._scanned = True
+        return self.topics
 
     # -- messages -----------------------------------------------------------------------
 
@@ -377,6 +393,20 @@ class Bag:
             )
             raise BagError(msg) from None
 
+    def _index(self) -> dict[str, TopicInfo]:
+        reader = self._open_reader()
+        stats: dict[str, _Stats] = {}
+        for conn in reader.connections:
+            st = stats.get(conn.topic)
+            if st is None:
+                st = stats[conn.topic] = _Stats(msgtype=conn.msgtype, first_ns=-1)
+            st.count += conn.msgcount
+            if conn.msgtype in {IMAGE, COMPRESSED_IMAGE} and st.peek is None:
+                for topic, msgtype, time_ns, raw in self._raw({conn.topic}, None, None):
+                    st.peek = self._deserialize(topic, msgtype, time_ns, raw)
+                    break
+        return {name: stats[name].info(name, timed=False) for name in sorted(stats)}
+
     def _scan(self) -> dict[str, TopicInfo]:
         stats: dict[str, _Stats] = {}
         for topic, msgtype, time_ns, raw in self._raw(None, None, None):
@@ -406,9 +436,9 @@ class _Stats:
     count: int = 0
     peek: Any = None
 
-    def info(self, name: str) -> TopicInfo:
+    def info(self, name: str, *, timed: bool = True) -> TopicInfo:
         span_s = (self.last_ns - self.first_ns) / 1e9
-        rate = (self.count - 1) / span_s if self.count >= 2 and span_s > 0 else None
+        rate = (self.count - 1) / span_s if timed and self.count >= 2 and span_s > 0 else None
         encoding = width = height = frame_id = None
         if (msg := self.peek) is not None:
             frame_id = str(msg.header.frame_id)
@@ -420,8 +450,8 @@ class _Stats:
             name=name,
             msgtype=self.msgtype,
             count=self.count,
-            first_ns=self.first_ns if self.count else None,
-            last_ns=self.last_ns if self.count else None,
+            first_ns=self.first_ns if timed and self.count else None,
+            last_ns=self.last_ns if timed and self.count else None,
             rate_hz=rate,
             encoding=encoding,
             width=width,

@@ -13,7 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from ruamel.yaml import YAML, YAMLError
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
 
 from thermbench.errors import InputError
 from thermbench.geometry import FloatArray, Intrinsics, pose_matrix
@@ -57,9 +58,11 @@ def read_intrinsics(path: Path) -> Intrinsics:
     data = _load(path, 'intrinsics')
     missing = [k for k in ('image_width', 'image_height', 'camera_matrix') if k not in data]
     if missing:
-        msg = (f'{path} lacks {", ".join(missing)}; expected a ROS camera_calibration file '
-               '(image_width, image_height, camera_matrix, distortion_model, '
-               'distortion_coefficients)')
+        msg = (
+            f'{path} lacks {", ".join(missing)}; expected a ROS camera_calibration file '
+            '(image_width, image_height, camera_matrix, distortion_model, '
+            'distortion_coefficients)'
+        )
         raise InputError(msg)
     k = _numbers(path, 'camera_matrix', data['camera_matrix'], 9)
     model = str(data.get('distortion_model', 'plumb_bob'))
@@ -76,8 +79,16 @@ def read_intrinsics(path: Path) -> Intrinsics:
     if width <= 0 or height <= 0 or k[0] <= 0 or k[4] <= 0:
         msg = f'{path}: image size and focal lengths must be positive'
         raise InputError(msg)
-    return Intrinsics(width=width, height=height, fx=k[0], fy=k[4], cx=k[2], cy=k[5],
-                      distortion_model=model, distortion=tuple(dist) or (0.0,) * 5)
+    return Intrinsics(
+        width=width,
+        height=height,
+        fx=k[0],
+        fy=k[4],
+        cx=k[2],
+        cy=k[5],
+        distortion_model=model,
+        distortion=tuple(dist) or (0.0,) * 5,
+    )
 
 
 def read_extrinsics(path: Path) -> FloatArray:
@@ -93,8 +104,11 @@ def read_extrinsics(path: Path) -> FloatArray:
         flat = [v for row in rows for v in row] if rows and isinstance(rows[0], list) else rows
         t = np.array(_numbers(path, 'matrix', flat, 16)).reshape(4, 4)
         rot = t[:3, :3]
-        if not (np.allclose(rot @ rot.T, np.eye(3), atol=1e-4) and np.allclose(
-                t[3], [0, 0, 0, 1]) and np.linalg.det(rot) > 0):
+        if not (
+            np.allclose(rot @ rot.T, np.eye(3), atol=1e-4)
+            and np.allclose(t[3], [0, 0, 0, 1])
+            and np.linalg.det(rot) > 0
+        ):
             msg = f'{path}: matrix is not a rigid transform (rotation and translation)'
             raise InputError(msg)
         return t
