@@ -255,7 +255,9 @@ def test_a_chain_parses_to_its_steps_and_its_spec_parses_back_to_the_same() -> N
     refiner = parse_refiner(' Temporal + clahe:3 ')
     assert isinstance(refiner, RefinerChain)
     assert [s.name for s in refiner.steps] == ['temporal', 'clahe']
-    assert refiner.spec == 'temporal:alpha=0.1,plateau=2,max_gain=4,clip=2+clahe:clip=3,tiles=8'
+    assert refiner.spec == (
+        'temporal:alpha=0.1,plateau=2,max_gain=4,clip=2,destripe=1,denoise=1+clahe:clip=3,tiles=8'
+    )
     assert parse_refiner(refiner.spec).spec == refiner.spec
     assert parse_refiner('percentile:2,98').spec == 'percentile:lo=2,hi=98'
     assert parse_refiner('percentile:hi=95').spec == 'percentile:lo=1,hi=95'
@@ -467,3 +469,17 @@ def test_an_unknown_colormap_is_an_input_error_listing_the_valid_ones() -> None:
         apply_colormap(gray, 'rainbow2')
     with pytest.raises(InputError, match='uint16'):
         apply_colormap(np.zeros((4, 4), np.uint16), 'jet')
+
+
+def test_temporal_removes_column_stripes_before_its_tone_curve() -> None:
+    rng = np.random.default_rng(3)
+    scene = 21000 + np.tile(np.linspace(0, 300, 96), (80, 1))  # a smooth ramp along x
+    stripes = rng.normal(0, 6, 96)[None, :]
+    frame = np.rint(scene + stripes).astype(np.uint16)
+    on, off = Temporal(), Temporal(destripe=0, denoise=0)
+    residual_on = on.condition(frame).astype(float) - scene
+    residual_off = off.condition(frame).astype(float) - scene
+    col_on = residual_on.mean(axis=0) - residual_on.mean()
+    col_off = residual_off.mean(axis=0) - residual_off.mean()
+    assert np.std(col_on) < 0.3 * np.std(col_off)
+    assert off.condition(frame) is not None and np.array_equal(off.condition(frame), frame)

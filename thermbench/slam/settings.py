@@ -188,7 +188,7 @@ def orbslam3_settings(
     fps: float,
     depth_factor: float = 5000.0,
     baseline_m: float = 0.05,
-    th_depth: float = 40.0,
+    th_depth: float = 100.0,
     n_features: int = 1000,
     n_levels: int | None = None,
     scale_factor: float = 1.2,
@@ -205,7 +205,11 @@ def orbslam3_settings(
         depth_factor: Depth PNG units per metre (``RGBD.DepthMapFactor``).
         baseline_m: The virtual stereo baseline ORB-SLAM3 derives from depth (``Stereo.b``).
         th_depth: Close/far threshold in baselines (``Stereo.ThDepth``): points closer than
-            ``th_depth * baseline_m`` metres (2 m by default) count as close, i.e. reliable.
+            ``th_depth * baseline_m`` metres (5 m by default) count as close, i.e. reliable.
+            ORB-SLAM3's TUM examples use 40 (about 3 m with their baseline); an indoor
+            RGB-D camera measures to about 6 m, and with 2 m half of a room's points only
+            constrain rotation (measured on simulated bright_line: ATE 0.11 m at 2 m,
+            0.08 m at 5 m).
         n_features: ORB features per frame. 1000 at every size: RGB-D initialisation needs
             more than 500 in one frame, which small thermal images only give when asked
             for generously.
