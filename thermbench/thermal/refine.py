@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, TypeAlias
+from typing import TYPE_CHECKING, ClassVar, TypeAlias, cast
 
 import cv2
 import numpy as np
@@ -342,7 +342,7 @@ class Temporal(Refiner):
         Param('denoise', float, 1.0, _non_negative, 'Gaussian sigma in pixels first (0: off)'),
     )
 
-    def __init__(
+    def __init__(  # noqa: PLR0917 - positional order is the spec's (temporal:0.1,2,...)
         self,
         alpha: float = 0.1,
         plateau: float = 2.0,
@@ -429,10 +429,9 @@ class Temporal(Refiner):
             stripes[:4] = stripes[-4:] = 0.0
             f -= stripes[None, :]
         if self.denoise:
-            f = cv2.GaussianBlur(f, (0, 0), self.denoise)
+            f = np.asarray(cv2.GaussianBlur(f, (0, 0), self.denoise), dtype=np.float32)
         top = float(np.iinfo(frame.dtype).max)
-        out: Frame = np.clip(np.rint(f), 0, top).astype(frame.dtype)
-        return out
+        return cast('Frame', np.clip(np.rint(f), 0, top).astype(frame.dtype))
 
     def __call__(self, frame: Frame) -> Image8:
         frame = self.condition(frame)
