@@ -9,7 +9,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from thermbench import __version__
-from thermbench.cli import convert, inspect, simulate
+from thermbench.cli import convert, inspect, run_slam, simulate, vocab
 from thermbench.errors import ThermbenchError
 
 if TYPE_CHECKING:
@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
-COMMANDS = (simulate, inspect, convert)
+COMMANDS = (simulate, inspect, convert, run_slam, vocab)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -22,15 +22,23 @@ Two properties of ORB-SLAM3's loader shape what this module writes:
 - The loader loops on ``!eof()``, so a trailing newline adds an empty node under the root;
   the file is therefore written without one.
 
-Deliberately not here: the binary vocabulary format, and a ``thermbench vocab`` command
-(the CLI wires this module up).
+Training frames come from image files, folders of images or TUM sequences
+(``training_images``), read as the 8-bit images ORB-SLAM3 will see (``read_training_image``).
+thermbench ships one vocabulary built this way from simulated thermal frames
+(``default_vocabulary``, ``thermbench/data/vocabulary/README.md`` says how it was made).
+
+Deliberately not here: the binary vocabulary format, refining raw thermal frames for
+training (convert them first, ``thermbench convert``), and a ``thermbench vocab`` command
+(``thermbench.cli.vocab`` wires this module up).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections import deque
 from dataclasses import dataclass, replace
+from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -38,13 +46,20 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from thermbench.errors import InputError
+from thermbench.errors import InputError, ThermbenchError
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
 
 U8 = npt.NDArray[np.uint8]
 U64 = npt.NDArray[np.uint64]
+
+#: Environment variable naming the vocabulary to use instead of the shipped one.
+ENV_VOCABULARY = 'THERMBENCH_VOCABULARY'
+#: The shipped vocabulary, under ``thermbench/data/vocabulary/``.
+DEFAULT_VOCABULARY = 'thermbench_k10L4.txt'
+#: Image files ``training_images`` picks out of folders.
+IMAGE_SUFFIXES = ('.png', '.jpg', '.jpeg', '.tif', '.tiff', '.bmp', '.pgm', '.ppm')
 
 #: Bytes in an ORB descriptor (DBoW2's ``FORB::L``).
 DESCRIPTOR_BYTES = 32
@@ -384,3 +399,138 @@ def read_vocabulary(path: Path) -> Vocabulary:
         msg = f'{path}: the vocabulary has no words'
         raise InputError(msg)
     return Vocabulary(k, levels, parent, is_leaf, descriptor, weight, scoring, weighting)
+
+
+def default_vocabulary() -> Path:
+    """The vocabulary thermbench uses unless told otherwise.
+
+    ``$THERMBENCH_VOCABULARY`` when set, else the k=10, L=4 vocabulary shipped as package
+    data (trained on simulated thermal frames; see ``thermbench/data/vocabulary``).
+
+    Returns:
+        The path of an existing file (ORB-SLAM3 reads it by name, so it must be a file).
+
+    Raises:
+        InputError: ``$THERMBENCH_VOCABULARY`` names no file.
+        ThermbenchError: The shipped file is missing or not on the file system (an
+            installation without package data, or zipped).
+
+    """
+    env = os.environ.get(ENV_VOCABULARY, '').strip()
+    if env:
+        path = Path(env).expanduser()
+        if not path.is_file():
+            msg = f'{ENV_VOCABULARY}={env} is not a file; unset it or point it at a vocabulary'
+            raise InputError(msg)
+        return path
+    shipped = resources.files('thermbench').joinpath('data', 'vocabulary', DEFAULT_VOCABULARY)
+    if not isinstance(shipped, Path) or not shipped.is_file():
+        msg = (
+            f"thermbench's vocabulary {DEFAULT_VOCABULARY} is not installed as a file "
+            f'({shipped}); reinstall thermbench or set {ENV_VOCABULARY}'
+        )
+        raise ThermbenchError(msg)
+    return shipped
+
+
+def _sequence_images(sequence: Path) -> list[Path]:
+    """A TUM sequence's colour images: those ``rgb.txt`` lists, else all of ``rgb/``."""
+    listing = sequence / 'rgb.txt'
+    if not listing.is_file():
+        return _folder_images(sequence / 'rgb')
+    images = []
+    for line in listing.read_text(encoding='utf-8', errors='replace').splitlines():
+        fields = line.split()
+        if len(fields) >= 2 and not line.lstrip().startswith('#'):
+            images.append(sequence / fields[1])
+    return images
+
+
+def _folder_images(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+
+
+def training_images(
+    sources: Iterable[Path], *, every: int = 1, max_frames: int | None = None
+) -> list[Path]:
+    """The image files to train a vocabulary on.
+
+    Args:
+        sources: Image files, folders of images (not searched recursively), or TUM
+            sequence directories (the images ``rgb.txt`` lists, else those in ``rgb/``).
+        every: Keep every N-th image of each source (neighbouring frames of a sequence
+            say nearly the same thing).
+        max_frames: At most this many images, spread evenly over all of them (so every
+            source keeps its share) rather than the first ones.
+
+    Returns:
+        The images, in source order, each once.
+
+    Raises:
+        InputError: A source is missing, or no images were found.
+
+    """
+    if every < 1 or (max_frames is not None and max_frames < 1):
+        msg = f'every ({every}) and max_frames ({max_frames}) must be 1 or more'
+        raise InputError(msg)
+    sources = [Path(s) for s in sources]
+    images: list[Path] = []
+    for source in sources:
+        if not source.exists():
+            msg = f'{source} does not exist (expected an image, a folder of images or a sequence)'
+            raise InputError(msg)
+        if source.is_dir():
+            is_sequence = (source / 'rgb.txt').is_file() or (source / 'rgb').is_dir()
+            found = _sequence_images(source) if is_sequence else _folder_images(source)
+        else:
+            found = [source]
+        images += found[::every]
+    # A frame named twice (a sequence and its rgb/ folder) would count twice in the idf.
+    unique: dict[Path, Path] = {}
+    for image in images:
+        unique.setdefault(image.resolve(), image)
+    images = list(unique.values())
+    if not images:
+        shown = ', '.join(map(str, sources[:3])) + (', ...' if len(sources) > 3 else '')
+        msg = (
+            f'no images found in {shown or "nothing"} (looked for '
+            f'{" ".join(IMAGE_SUFFIXES)} files, and rgb.txt or rgb/ in sequences)'
+        )
+        raise InputError(msg)
+    if max_frames is not None and len(images) > max_frames:
+        pick = np.linspace(0, len(images) - 1, max_frames).round().astype(int)
+        images = [images[i] for i in pick]
+    return images
+
+
+def read_training_image(path: Path) -> U8:
+    """An image as ORB-SLAM3 would extract from it: 8-bit gray, (H, W) uint8.
+
+    Raises:
+        InputError: Unreadable, not 8-bit (raw 16-bit thermal must be refined first), or
+            not gray, BGR or BGRA.
+
+    """
+    try:
+        data = np.frombuffer(Path(path).read_bytes(), dtype=np.uint8)
+    except OSError as err:
+        msg = f'{path}: cannot read it ({err.strerror or err})'
+        raise InputError(msg) from None
+    # imdecode rather than imread: imread prints its own warning to stderr on a bad file.
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if len(data) else None
+    if image is None:
+        msg = f'{path}: cannot decode it as an image (empty, truncated or not an image)'
+        raise InputError(msg)
+    if image.dtype != np.uint8:
+        msg = (
+            f'{path}: is {image.dtype.itemsize * 8}-bit; train on the refined 8-bit frames '
+            "ORB-SLAM3 sees (a sequence's rgb/ from thermbench convert), not raw frames"
+        )
+        raise InputError(msg)
+    if image.ndim == 2:
+        return np.asarray(image, dtype=np.uint8)
+    codes = {3: cv2.COLOR_BGR2GRAY, 4: cv2.COLOR_BGRA2GRAY}
+    if image.shape[2] not in codes:
+        msg = f'{path}: has {image.shape[2]} channels; expected gray, BGR or BGRA'
+        raise InputError(msg)
+    return np.asarray(cv2.cvtColor(image, codes[image.shape[2]]), dtype=np.uint8)

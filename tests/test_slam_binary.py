@@ -1,0 +1,237 @@
+"""The binary backend against stand-in executables that behave like ORB-SLAM3's rgbd_tum.
+
+Each stand-in is a small Python script with a shebang, so the backend starts it exactly as
+it would start a compiled example: by path, in its own process group, output to the log.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import stat
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from thermbench.errors import InputError, ThermbenchError
+from thermbench.slam.backend import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY, LOG, SlamJob
+from thermbench.slam.binary import ENV_BIN, BinaryBackend, resolve_executable
+
+POSE = '1.000000 0.1 0.2 0.3 0.0 0.0 0.0 1.0\n'
+
+# What every stand-in starts with: record how it was called, print to both streams.
+PRELUDE = f"""#!{sys.executable}
+import json, os, sys, time
+from pathlib import Path
+Path('called.json').write_text(json.dumps({{'argv': sys.argv[1:], 'cwd': os.getcwd()}}))
+print('ORB-SLAM3 stand-in on stdout', flush=True)
+print('Vocabulary loaded! (on stderr)', file=sys.stderr, flush=True)
+"""
+
+WRITES_BOTH = f"""
+Path('CameraTrajectory.txt').write_text({POSE!r} * 3)
+Path('KeyFrameTrajectory.txt').write_text({POSE!r})
+sys.exit(0)
+"""
+
+WRITES_NOTHING = """
+print('Failed to open settings file at: nowhere', file=sys.stderr)
+sys.exit(1)
+"""
+
+SLEEPS = """
+import subprocess
+child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)'])
+Path('child.pid').write_text(str(child.pid))
+print('tracking...', flush=True)
+time.sleep(60)
+"""
+
+CRASHES_AFTER_SAVING = f"""
+import signal
+Path('CameraTrajectory.txt').write_text({POSE!r} * 3)
+Path('KeyFrameTrajectory.txt').write_text({POSE!r})
+print('Shutdown', flush=True)
+os.kill(os.getpid(), signal.SIGSEGV)
+"""
+
+CRASHES_BEFORE_SAVING = """
+print('Saving camera trajectory to CameraTrajectory.txt ...', flush=True)
+Path('CameraTrajectory.txt').write_text('')
+sys.exit(139)
+"""
+
+EXITS_CLEANLY_WITHOUT_TRAJECTORY = """
+sys.exit(0)
+"""
+
+MONO_KEYFRAMES_ONLY = f"""
+Path('KeyFrameTrajectory.txt').write_text({POSE!r} * 2)
+"""
+
+
+def stand_in(tmp_path: Path, body: str, name: str = 'rgbd_tum', *, executable: bool = True) -> Path:
+    path = tmp_path / 'bin' / name
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(PRELUDE + body)
+    if executable:
+        path.chmod(path.stat().st_mode | stat.S_IXUSR)
+    return path
+
+
+@pytest.fixture
+def job(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> SlamJob:
+    seq = tmp_path / 'seq'
+    seq.mkdir()
+    (seq / 'associations.txt').write_text('1.0 rgb/1.000000.png 1.0 depth/1.000000.png\n')
+    (seq / 'rgb.txt').write_text('# rgb\n1.0 rgb/1.000000.png\n')
+    (tmp_path / 'voc.txt').write_text('10 4 0 0')
+    (tmp_path / 'orbslam3.yaml').write_text('%YAML:1.0\n')
+    run_dir = tmp_path / 'run'
+    run_dir.mkdir()
+    # Relative paths on purpose: the child runs in run_dir, so the backend must make them
+    # absolute.
+    monkeypatch.chdir(tmp_path)
+    return SlamJob(
+        sequence=Path('seq'),
+        settings=Path('orbslam3.yaml'),
+        vocabulary=Path('voc.txt'),
+        run_dir=run_dir,
+        timeout_s=30,
+    )
+
+
+def test_rgbd_tum_gets_its_four_arguments_runs_in_the_run_dir_and_is_logged(
+    tmp_path: Path, job: SlamJob
+) -> None:
+    result = BinaryBackend(stand_in(tmp_path, WRITES_BOTH)).run(job)
+    called = json.loads((job.run_dir / 'called.json').read_text())
+    assert called['argv'] == [
+        str(tmp_path / 'voc.txt'),
+        str(tmp_path / 'orbslam3.yaml'),
+        str(tmp_path / 'seq'),
+        str(tmp_path / 'seq' / 'associations.txt'),
+    ]
+    assert Path(called['cwd']) == job.run_dir.resolve()
+    assert result.trajectory == job.run_dir / CAMERA_TRAJECTORY
+    assert result.keyframes == job.run_dir / KEYFRAME_TRAJECTORY
+    assert result.returncode == 0
+    assert result.warnings == []
+    assert result.tracking is None
+    assert result.wall_s > 0
+    log = (job.run_dir / LOG).read_text()
+    assert result.log == job.run_dir / LOG
+    assert 'stand-in on stdout' in log
+    assert 'Vocabulary loaded! (on stderr)' in log
+    assert 'rgbd_tum' in log.splitlines()[0]  # the command, to repeat the run by hand
+
+
+def test_the_environment_variable_names_the_executable(
+    tmp_path: Path, job: SlamJob, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(ENV_BIN, str(stand_in(tmp_path, WRITES_BOTH)))
+    assert BinaryBackend().run(job).trajectory is not None
+
+
+def test_mono_tum_gets_three_arguments_and_its_keyframes_count_as_the_trajectory(
+    tmp_path: Path, job: SlamJob
+) -> None:
+    mono = replace(job, mode='mono')
+    result = BinaryBackend(stand_in(tmp_path, MONO_KEYFRAMES_ONLY, 'mono_tum')).run(mono)
+    called = json.loads((job.run_dir / 'called.json').read_text())
+    assert called['argv'][2:] == [str(tmp_path / 'seq')]
+    assert len(called['argv']) == 3
+    assert result.trajectory == result.keyframes == job.run_dir / KEYFRAME_TRAJECTORY
+    assert any('keyframes' in w for w in result.warnings)
+
+
+def test_a_crash_before_any_trajectory_fails_with_the_exit_code_and_log(
+    tmp_path: Path, job: SlamJob
+) -> None:
+    with pytest.raises(ThermbenchError, match=r'exit code 1 .*Failed to open settings') as err:
+        BinaryBackend(stand_in(tmp_path, WRITES_NOTHING)).run(job)
+    assert not isinstance(err.value, InputError)  # a run-time failure: exit 1
+    assert '\n' not in str(err.value)  # the CLI prints it as one line
+
+
+def test_an_empty_trajectory_from_a_crash_is_no_trajectory(tmp_path: Path, job: SlamJob) -> None:
+    with pytest.raises(ThermbenchError, match=r'139 \(128 \+ SIGSEGV\).*never initialised'):
+        BinaryBackend(stand_in(tmp_path, CRASHES_BEFORE_SAVING)).run(job)
+
+
+def test_a_clean_exit_without_a_trajectory_fails(tmp_path: Path, job: SlamJob) -> None:
+    with pytest.raises(ThermbenchError, match='exited cleanly but wrote no CameraTrajectory'):
+        BinaryBackend(stand_in(tmp_path, EXITS_CLEANLY_WITHOUT_TRAJECTORY)).run(job)
+
+
+def test_a_crash_after_saving_the_trajectory_is_a_warning(tmp_path: Path, job: SlamJob) -> None:
+    result = BinaryBackend(stand_in(tmp_path, CRASHES_AFTER_SAVING)).run(job)
+    assert result.returncode == -signal.SIGSEGV
+    assert result.trajectory == job.run_dir / CAMERA_TRAJECTORY
+    assert len(result.warnings) == 1
+    assert 'SIGSEGV after saving the trajectory' in result.warnings[0]
+
+
+def _alive(pid: int) -> bool:
+    """Running, not merely a zombie nobody has reaped yet (a container's init may not)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state != 'Z'
+
+
+def test_a_timeout_kills_the_whole_process_group(tmp_path: Path, job: SlamJob) -> None:
+    quick = replace(job, timeout_s=1.0)
+    with pytest.raises(ThermbenchError, match=r'did not finish within 1 s.*tracking\.\.\.'):
+        BinaryBackend(stand_in(tmp_path, SLEEPS)).run(quick)
+    child = int((job.run_dir / 'child.pid').read_text())
+    deadline = time.monotonic() + 5
+    while _alive(child) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(child)
+
+
+def test_a_file_that_is_not_executable_is_an_input_error(tmp_path: Path, job: SlamJob) -> None:
+    path = stand_in(tmp_path, WRITES_BOTH, executable=False)
+    with pytest.raises(InputError, match=r'not executable \(chmod \+x it\).*--backend embedded'):
+        BinaryBackend(path).run(job)
+    assert not (job.run_dir / LOG).exists()  # nothing started, nothing half-written
+
+
+def test_a_missing_executable_is_an_input_error_saying_what_to_build(
+    tmp_path: Path, job: SlamJob
+) -> None:
+    with pytest.raises(InputError, match=r'nowhere/rgbd_tum does not exist.*Examples/RGB-D'):
+        BinaryBackend(tmp_path / 'nowhere' / 'rgbd_tum').run(job)
+
+
+def test_no_executable_at_all_is_an_input_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv(ENV_BIN, raising=False)
+    with pytest.raises(InputError, match=f'--orbslam3-bin or {ENV_BIN}'):
+        resolve_executable(None)
+
+
+def test_a_directory_is_not_an_executable(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match='not a file'):
+        resolve_executable(tmp_path)
+
+
+def test_the_mono_example_is_refused_for_an_rgbd_run(tmp_path: Path, job: SlamJob) -> None:
+    with pytest.raises(InputError, match='mono example but the run is rgbd'):
+        BinaryBackend(stand_in(tmp_path, WRITES_BOTH, 'mono_tum')).run(job)
+
+
+def test_a_run_dir_with_an_old_trajectory_is_refused(tmp_path: Path, job: SlamJob) -> None:
+    (job.run_dir / CAMERA_TRAJECTORY).write_text(POSE)
+    with pytest.raises(InputError, match=r'already holds CameraTrajectory\.txt'):
+        BinaryBackend(stand_in(tmp_path, WRITES_NOTHING)).run(job)
+
+
+def test_a_sequence_without_associations_is_refused(tmp_path: Path, job: SlamJob) -> None:
+    (tmp_path / 'seq' / 'associations.txt').unlink()
+    with pytest.raises(InputError, match=r'rgbd frame list .*associations.txt does not exist'):
+        BinaryBackend(stand_in(tmp_path, WRITES_BOTH)).run(job)

@@ -1,0 +1,111 @@
+"""``thermbench run-slam SEQUENCE``: ORB-SLAM3 on a TUM RGB-D sequence, N times."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from thermbench.slam.run import run_slam
+
+
+def register(sub: Any) -> None:
+    """Add the ``run-slam`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'run-slam',
+        help='run ORB-SLAM3 (embedded wheel or your own binary) on a TUM sequence',
+        description='Run ORB-SLAM3 on a sequence written by `thermbench convert bag`, in '
+        'runs/<sequence>/<timestamp>/ (with a `latest` link): trajectories, per-frame '
+        'tracking, the settings used, the log, and counts per run and across runs.',
+    )
+    p.add_argument('sequence', metavar='SEQUENCE', type=Path)
+    p.add_argument(
+        '--backend',
+        choices=('embedded', 'binary'),
+        default='embedded',
+        help='embedded: the pyorbslam3 wheel (extra orbslam3); binary: your rgbd_tum / mono_tum',
+    )
+    p.add_argument(
+        '--orbslam3-bin',
+        type=Path,
+        metavar='PATH',
+        help='the rgbd_tum or mono_tum executable (or THERMBENCH_ORBSLAM3_BIN)',
+    )
+    p.add_argument('--mode', choices=('rgbd', 'mono'), default='rgbd')
+    p.add_argument(
+        '--settings',
+        type=Path,
+        metavar='FILE',
+        help="ORB-SLAM3 settings (default: the sequence's orbslam3.yaml)",
+    )
+    p.add_argument(
+        '--set',
+        dest='overrides',
+        action='append',
+        default=[],
+        metavar='KEY=VALUE',
+        help='override a setting, e.g. ORBextractor.nFeatures=1500 (repeatable)',
+    )
+    p.add_argument(
+        '--vocab',
+        type=Path,
+        metavar='FILE',
+        help='DBoW2 text vocabulary (default: the shipped one, or THERMBENCH_VOCABULARY)',
+    )
+    p.add_argument(
+        '--runs',
+        type=int,
+        default=1,
+        metavar='N',
+        help='repeat N times (ORB-SLAM3 is not deterministic)',
+    )
+    p.add_argument('--jobs', type=int, default=1, metavar='J', help='runs in parallel')
+    p.add_argument(
+        '--out',
+        type=Path,
+        default=Path('runs'),
+        metavar='DIR',
+        help='where run directories go (default runs/)',
+    )
+    p.add_argument(
+        '--timeout',
+        type=float,
+        default=600.0,
+        metavar='S',
+        help='give up on a run after S seconds (default 600)',
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run and print one line per run and where the results are."""
+    session = run_slam(
+        args.sequence,
+        backend=args.backend,
+        out_root=args.out,
+        settings=args.settings,
+        overrides=args.overrides,
+        vocabulary=args.vocab,
+        mode=args.mode,
+        runs=args.runs,
+        jobs=args.jobs,
+        timeout_s=args.timeout,
+        orbslam3_bin=args.orbslam3_bin,
+    )
+    for r in session.runs:
+        if not r.ok:
+            print(f'run {r.index}: failed: {r.error}')
+            continue
+        t = r.tracking
+        counts = (
+            f'{t.tracked_ok}/{t.frames} frames tracked ({t.ok_fraction:.0%}), '
+            f'{t.recently_lost} recently lost, {len(t.lost_segments)} lost segments, '
+            f'{t.maps} map(s), {t.keyframes} keyframes'
+            if t
+            else 'no per-frame log'
+        )
+        print(f'run {r.index}: {counts}, {r.wall_s:.1f} s')
+        for w in r.warnings:
+            print(f'run {r.index}: warning: {w}')
+    print(f'results in {session.session_dir}')
+    return 0

@@ -1,0 +1,328 @@
+"""The ``binary`` backend: ORB-SLAM3 as the user compiled it (``rgbd_tum``, ``mono_tum``).
+
+Some users trust only the ORB-SLAM3 they built themselves, or have patched it. This
+backend runs one of its TUM examples as a child process::
+
+    rgbd_tum VOCAB SETTINGS SEQUENCE SEQUENCE/associations.txt     (mode rgbd)
+    mono_tum VOCAB SETTINGS SEQUENCE                               (mode mono, reads rgb.txt)
+
+in the run directory, because the examples write ``CameraTrajectory.txt`` and
+``KeyFrameTrajectory.txt`` into their working directory. Their stdout and stderr go to
+``orbslam3.log`` there at the file-descriptor level (ORB-SLAM3 prints from C++ and from its
+threads), the child gets its own process group so that a timeout kills everything it
+started, and the outcome is judged from what is on disk as much as from the exit status:
+
+- a non-zero exit or a signal *after* a non-empty ``CameraTrajectory.txt`` was written is
+  a success with a warning: upstream ORB-SLAM3 often crashes in its destructors at
+  shutdown, after saving;
+- a crash before, a clean exit without a trajectory, or a timeout is a ``ThermbenchError``
+  with the last lines of the log;
+- ``mono_tum`` saves only ``KeyFrameTrajectory.txt``; in mono mode that file is taken as
+  the trajectory (with a warning: keyframes are sparser than frames).
+
+Using a real ``rgbd_tum``:
+
+1. Build ORB-SLAM3 (https://github.com/UZ-SLAMLab/ORB_SLAM3) with its dependencies
+   (OpenCV, Eigen3, Pangolin): ``cd ORB_SLAM3 && ./build.sh``. The examples land next to
+   their sources: ``Examples/RGB-D/rgbd_tum`` and ``Examples/Monocular/mono_tum``.
+2. Run ``thermbench run-slam SEQ --backend binary --orbslam3-bin
+   ORB_SLAM3/Examples/RGB-D/rgbd_tum`` (or set ``THERMBENCH_ORBSLAM3_BIN``). The
+   vocabulary is thermbench's own (``thermbench.slam.vocabulary.default_vocabulary``)
+   unless you pass ``--vocab ORB_SLAM3/Vocabulary/ORBvoc.txt`` (unpack
+   ``ORBvoc.txt.tar.gz`` first) or one built with ``thermbench vocab build``.
+3. The upstream examples open the Pangolin viewer unconditionally (``System(...,
+   true)``). On a machine without a display, point ``--orbslam3-bin`` at a two-line
+   wrapper script, ``#!/bin/sh`` then ``exec xvfb-run -a /path/to/rgbd_tum "$@"``, or
+   rebuild the example with ``false`` for the viewer. The examples also pace themselves to
+   the sequence's frame rate, so a run takes at least as long as the recording: leave
+   the timeout room for that.
+
+Deliberately not here: building ORB-SLAM3, choosing settings or vocabulary, repeated runs
+(``thermbench.slam.run``), and per-frame tracking state (a binary does not report it, so
+``SlamResult.tracking`` is always None).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from thermbench.errors import InputError, ThermbenchError
+from thermbench.slam.backend import (
+    CAMERA_TRAJECTORY,
+    KEYFRAME_TRAJECTORY,
+    LOG,
+    SlamJob,
+    SlamResult,
+)
+
+#: Environment variable naming the executable when none is passed.
+ENV_BIN = 'THERMBENCH_ORBSLAM3_BIN'
+#: Log lines quoted in an error message.
+TAIL_LINES = 5
+#: Seconds a process group gets between SIGTERM and SIGKILL. A wrapper such as xvfb-run
+#: traps SIGTERM to stop its X server and remove the server's lock file; SIGKILL first
+#: would leave both behind.
+TERM_GRACE_S = 2.0
+#: First line of the log, so that the run can be repeated by hand.
+_HEADER = '# thermbench ran: '
+#: The upstream example for each mode, for messages and a name check.
+_EXAMPLES = {'rgbd': 'rgbd_tum', 'mono': 'mono_tum'}
+_HOW_TO_FIX = (
+    'build ORB-SLAM3 (./build.sh) and pass its Examples/RGB-D/rgbd_tum with --orbslam3-bin '
+    f'or {ENV_BIN}, or use --backend embedded'
+)
+
+
+def resolve_executable(executable: Path | None = None) -> Path:
+    """The ORB-SLAM3 example to run: ``executable``, else ``$THERMBENCH_ORBSLAM3_BIN``.
+
+    A bare name without a directory (``rgbd_tum``) is also looked up on ``PATH``.
+
+    Returns:
+        The absolute path of an existing executable file.
+
+    Raises:
+        InputError: None given, or it is missing, not a file or not executable.
+
+    """
+    if executable is None:
+        env = os.environ.get(ENV_BIN, '').strip()
+        if not env:
+            msg = f'no ORB-SLAM3 executable given; {_HOW_TO_FIX}'
+            raise InputError(msg)
+        executable, origin = Path(env), f'{ENV_BIN}={env}'
+    else:
+        origin = str(executable)
+    path = Path(executable).expanduser()
+    if not path.exists() and path.parent == Path() and (found := shutil.which(str(path))):
+        path = Path(found)
+    if not path.exists():
+        msg = f'ORB-SLAM3 executable {origin} does not exist; {_HOW_TO_FIX}'
+        raise InputError(msg)
+    if not path.is_file():
+        msg = (
+            f'ORB-SLAM3 executable {origin} is not a file (an ORB_SLAM3 checkout? point at '
+            f'its built Examples/RGB-D/rgbd_tum); {_HOW_TO_FIX}'
+        )
+        raise InputError(msg)
+    if not os.access(path, os.X_OK):
+        msg = f'ORB-SLAM3 executable {origin} is not executable (chmod +x it); {_HOW_TO_FIX}'
+        raise InputError(msg)
+    # absolute(), not resolve(): a symlink's own name (rgbd_tum) is what the name check
+    # and the messages should see.
+    return path.absolute()
+
+
+def _has_poses(path: Path) -> bool:
+    """Whether a trajectory file exists and holds at least one pose line."""
+    try:
+        with path.open(encoding='utf-8', errors='replace') as f:
+            return any(line.strip() and not line.lstrip().startswith('#') for line in f)
+    except OSError:
+        return False
+
+
+def _log_tail(log: Path, n: int = TAIL_LINES) -> str:
+    """The last ``n`` non-empty lines of the log on one line (the CLI prints one line)."""
+    try:
+        text = log.read_text(encoding='utf-8', errors='replace')
+    except OSError:
+        return '(no log)'
+    lines = [
+        line.strip()[:200]
+        for line in text.splitlines()
+        if line.strip() and not line.startswith(_HEADER)
+    ]
+    return ' | '.join(lines[-n:]) if lines else '(ORB-SLAM3 printed nothing)'
+
+
+def _describe_exit(returncode: int) -> str:
+    """``exit code 1``, ``signal SIGSEGV``, or a shell's 128 + n spelled out."""
+    if returncode < 0:
+        try:
+            return f'signal {signal.Signals(-returncode).name}'
+        except ValueError:
+            return f'signal {-returncode}'
+    text = f'exit code {returncode}'
+    if returncode > 128:
+        # A wrapper script (xvfb-run, a shell) reports its child's death as 128 + signal.
+        with contextlib.suppress(ValueError):
+            text += f' (128 + {signal.Signals(returncode - 128).name})'
+    return text
+
+
+def _segfaulted(returncode: int) -> bool:
+    return signal.SIGSEGV in (-returncode, returncode - 128)
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # a member changed its credentials: still there
+        return True
+    return True
+
+
+def _end_group(proc: subprocess.Popen[bytes]) -> None:
+    """Stop every process in ``proc``'s group: SIGTERM, a grace period, then SIGKILL."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            return
+        deadline = time.monotonic() + TERM_GRACE_S
+        while sig == signal.SIGTERM and time.monotonic() < deadline:
+            proc.poll()  # reap the leader: as a zombie it would keep the group alive
+            if not _group_alive(proc.pid):
+                return
+            time.sleep(0.02)
+
+
+def _check_inputs(job: SlamJob) -> list[Path]:
+    """The job's input paths made absolute (the child runs elsewhere), checked to exist."""
+    sequence = job.sequence.resolve()
+    listing = sequence / ('associations.txt' if job.mode == 'rgbd' else 'rgb.txt')
+    for what, path in (
+        ('vocabulary', job.vocabulary),
+        ('settings', job.settings),
+        ('sequence', sequence),
+        (f'{job.mode} frame list', listing),
+    ):
+        if not path.exists():
+            msg = f'the {what} {path} does not exist'
+            raise InputError(msg)
+    if not job.run_dir.is_dir():
+        msg = f'the run directory {job.run_dir} does not exist; create it first'
+        raise InputError(msg)
+    # A trajectory left from an earlier run would pass for this run's result.
+    for name in (CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY):
+        if (job.run_dir / name).exists():
+            msg = f'the run directory {job.run_dir} already holds {name}; use an empty one'
+            raise InputError(msg)
+    args = [job.vocabulary.resolve(), job.settings.resolve(), sequence]
+    return [*args, listing] if job.mode == 'rgbd' else args
+
+
+class BinaryBackend:
+    """Runs a user-built ORB-SLAM3 TUM example (``rgbd_tum`` or ``mono_tum``).
+
+    Args:
+        executable: The example to run; None takes ``$THERMBENCH_ORBSLAM3_BIN``. It is
+            looked up and checked when a job runs (``resolve_executable``).
+
+    """
+
+    name = 'binary'
+
+    def __init__(self, executable: Path | None = None) -> None:
+        self.executable = executable
+
+    def run(self, job: SlamJob) -> SlamResult:
+        """Run the example on ``job`` in ``job.run_dir``; see the module doc for outcomes.
+
+        Raises:
+            InputError: The executable or an input is missing, or the executable is the
+                upstream example of the other mode.
+            ThermbenchError: Timeout, a crash before a trajectory was saved, or a clean
+                exit without one; the message ends with the log's last lines.
+
+        """
+        exe = resolve_executable(self.executable)
+        other = 'mono' if job.mode == 'rgbd' else 'rgbd'
+        if exe.name == _EXAMPLES[other]:
+            msg = (
+                f'{exe} is the {other} example but the run is {job.mode}; '
+                f'use {_EXAMPLES[job.mode]} or --mode {other}'
+            )
+            raise InputError(msg)
+        argv = [str(exe), *map(str, _check_inputs(job))]
+        log = job.run_dir / LOG
+        started = time.perf_counter()
+        with log.open('wb') as out:
+            out.write(f'{_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
+            out.flush()
+            try:
+                proc = subprocess.Popen(
+                    argv,
+                    cwd=job.run_dir,
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=subprocess.STDOUT,
+                    start_new_session=True,  # its own process group, to kill as a whole
+                )
+            except OSError as err:  # e.g. a script whose interpreter does not exist
+                msg = f'cannot start {exe}: {err.strerror or err}; {_HOW_TO_FIX}'
+                raise InputError(msg) from None
+            try:
+                returncode = proc.wait(timeout=job.timeout_s)
+            except subprocess.TimeoutExpired:
+                _end_group(proc)
+                proc.wait()
+                msg = (
+                    f'ORB-SLAM3 ({exe.name}) did not finish within {job.timeout_s:g} s and was '
+                    f'stopped; log {log}: {_log_tail(log)}'
+                )
+                raise ThermbenchError(msg) from None
+            except BaseException:  # Ctrl-C: take the whole group down with us
+                _end_group(proc)
+                proc.wait()
+                raise
+            # Nothing it started (an X server, a helper) outlives the run.
+            _end_group(proc)
+        wall_s = time.perf_counter() - started
+        return self._judge(job, exe, returncode, wall_s)
+
+    @staticmethod
+    def _judge(job: SlamJob, exe: Path, returncode: int, wall_s: float) -> SlamResult:
+        """The result from the exit status and the trajectories on disk."""
+        log = job.run_dir / LOG
+        camera = job.run_dir / CAMERA_TRAJECTORY
+        keyframes = job.run_dir / KEYFRAME_TRAJECTORY
+        trajectory = camera if _has_poses(camera) else None
+        keyframe_file = keyframes if _has_poses(keyframes) else None
+        warnings: list[str] = []
+        if trajectory is None and job.mode == 'mono' and keyframe_file is not None:
+            trajectory = keyframe_file
+            warnings.append(
+                f'{exe.name} saved only {KEYFRAME_TRAJECTORY} (as upstream mono_tum does); '
+                'the trajectory is the keyframes, sparser than the frames'
+            )
+        how = _describe_exit(returncode)
+        if trajectory is None:
+            if returncode == 0:
+                msg = (
+                    f'ORB-SLAM3 ({exe.name}) exited cleanly but wrote no {CAMERA_TRAJECTORY} '
+                    f'in {job.run_dir}; log {log}: {_log_tail(log)}'
+                )
+            else:
+                hint = (
+                    ' (ORB-SLAM3 crashes saving a trajectory when tracking never initialised)'
+                    if _segfaulted(returncode)
+                    else ''
+                )
+                msg = (
+                    f'ORB-SLAM3 ({exe.name}) failed with {how} before writing a trajectory'
+                    f'{hint}; log {log}: {_log_tail(log)}'
+                )
+            raise ThermbenchError(msg)
+        if returncode != 0:
+            warnings.append(
+                f'ORB-SLAM3 ({exe.name}) ended with {how} after saving the trajectory '
+                '(a known upstream crash at shutdown); the trajectory is kept'
+            )
+        return SlamResult(
+            trajectory=trajectory,
+            keyframes=keyframe_file,
+            log=log,
+            returncode=returncode,
+            wall_s=wall_s,
+            warnings=warnings,
+        )
