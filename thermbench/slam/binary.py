@@ -44,10 +44,8 @@ Deliberately not here: building ORB-SLAM3, choosing settings or vocabulary, repe
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shutil
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -60,17 +58,17 @@ from thermbench.slam.backend import (
     SlamJob,
     SlamResult,
 )
+from thermbench.slam.process import (
+    LOG_HEADER,
+    describe_exit,
+    end_group,
+    has_poses,
+    log_tail,
+    segfaulted,
+)
 
 #: Environment variable naming the executable when none is passed.
 ENV_BIN = 'THERMBENCH_ORBSLAM3_BIN'
-#: Log lines quoted in an error message.
-TAIL_LINES = 5
-#: Seconds a process group gets between SIGTERM and SIGKILL. A wrapper such as xvfb-run
-#: traps SIGTERM to stop its X server and remove the server's lock file; SIGKILL first
-#: would leave both behind.
-TERM_GRACE_S = 2.0
-#: First line of the log, so that the run can be repeated by hand.
-_HEADER = '# thermbench ran: '
 #: The upstream example for each mode, for messages and a name check.
 _EXAMPLES = {'rgbd': 'rgbd_tum', 'mono': 'mono_tum'}
 _HOW_TO_FIX = (
@@ -117,73 +115,6 @@ def resolve_executable(executable: Path | None = None) -> Path:
     # absolute(), not resolve(): a symlink's own name (rgbd_tum) is what the name check
     # and the messages should see.
     return path.absolute()
-
-
-def _has_poses(path: Path) -> bool:
-    """Whether a trajectory file exists and holds at least one pose line."""
-    try:
-        with path.open(encoding='utf-8', errors='replace') as f:
-            return any(line.strip() and not line.lstrip().startswith('#') for line in f)
-    except OSError:
-        return False
-
-
-def _log_tail(log: Path, n: int = TAIL_LINES) -> str:
-    """The last ``n`` non-empty lines of the log on one line (the CLI prints one line)."""
-    try:
-        text = log.read_text(encoding='utf-8', errors='replace')
-    except OSError:
-        return '(no log)'
-    lines = [
-        line.strip()[:200]
-        for line in text.splitlines()
-        if line.strip() and not line.startswith(_HEADER)
-    ]
-    return ' | '.join(lines[-n:]) if lines else '(ORB-SLAM3 printed nothing)'
-
-
-def _describe_exit(returncode: int) -> str:
-    """``exit code 1``, ``signal SIGSEGV``, or a shell's 128 + n spelled out."""
-    if returncode < 0:
-        try:
-            return f'signal {signal.Signals(-returncode).name}'
-        except ValueError:
-            return f'signal {-returncode}'
-    text = f'exit code {returncode}'
-    if returncode > 128:
-        # A wrapper script (xvfb-run, a shell) reports its child's death as 128 + signal.
-        with contextlib.suppress(ValueError):
-            text += f' (128 + {signal.Signals(returncode - 128).name})'
-    return text
-
-
-def _segfaulted(returncode: int) -> bool:
-    return signal.SIGSEGV in (-returncode, returncode - 128)
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # a member changed its credentials: still there
-        return True
-    return True
-
-
-def _end_group(proc: subprocess.Popen[bytes]) -> None:
-    """Stop every process in ``proc``'s group: SIGTERM, a grace period, then SIGKILL."""
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        try:
-            os.killpg(proc.pid, sig)
-        except (ProcessLookupError, PermissionError):
-            return
-        deadline = time.monotonic() + TERM_GRACE_S
-        while sig == signal.SIGTERM and time.monotonic() < deadline:
-            proc.poll()  # reap the leader: as a zombie it would keep the group alive
-            if not _group_alive(proc.pid):
-                return
-            time.sleep(0.02)
 
 
 def _check_inputs(job: SlamJob) -> list[Path]:
@@ -247,7 +178,7 @@ class BinaryBackend:
         log = job.run_dir / LOG
         started = time.perf_counter()
         with log.open('wb') as out:
-            out.write(f'{_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
+            out.write(f'{LOG_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
             out.flush()
             try:
                 proc = subprocess.Popen(
@@ -264,19 +195,19 @@ class BinaryBackend:
             try:
                 returncode = proc.wait(timeout=job.timeout_s)
             except subprocess.TimeoutExpired:
-                _end_group(proc)
+                end_group(proc)
                 proc.wait()
                 msg = (
                     f'ORB-SLAM3 ({exe.name}) did not finish within {job.timeout_s:g} s and was '
-                    f'stopped; log {log}: {_log_tail(log)}'
+                    f'stopped; log {log}: {log_tail(log)}'
                 )
                 raise ThermbenchError(msg) from None
             except BaseException:  # Ctrl-C: take the whole group down with us
-                _end_group(proc)
+                end_group(proc)
                 proc.wait()
                 raise
             # Nothing it started (an X server, a helper) outlives the run.
-            _end_group(proc)
+            end_group(proc)
         wall_s = time.perf_counter() - started
         return self._judge(job, exe, returncode, wall_s)
 
@@ -286,8 +217,8 @@ class BinaryBackend:
         log = job.run_dir / LOG
         camera = job.run_dir / CAMERA_TRAJECTORY
         keyframes = job.run_dir / KEYFRAME_TRAJECTORY
-        trajectory = camera if _has_poses(camera) else None
-        keyframe_file = keyframes if _has_poses(keyframes) else None
+        trajectory = camera if has_poses(camera) else None
+        keyframe_file = keyframes if has_poses(keyframes) else None
         warnings: list[str] = []
         if trajectory is None and job.mode == 'mono' and keyframe_file is not None:
             trajectory = keyframe_file
@@ -295,22 +226,22 @@ class BinaryBackend:
                 f'{exe.name} saved only {KEYFRAME_TRAJECTORY} (as upstream mono_tum does); '
                 'the trajectory is the keyframes, sparser than the frames'
             )
-        how = _describe_exit(returncode)
+        how = describe_exit(returncode)
         if trajectory is None:
             if returncode == 0:
                 msg = (
                     f'ORB-SLAM3 ({exe.name}) exited cleanly but wrote no {CAMERA_TRAJECTORY} '
-                    f'in {job.run_dir}; log {log}: {_log_tail(log)}'
+                    f'in {job.run_dir}; log {log}: {log_tail(log)}'
                 )
             else:
                 hint = (
                     ' (ORB-SLAM3 crashes saving a trajectory when tracking never initialised)'
-                    if _segfaulted(returncode)
+                    if segfaulted(returncode)
                     else ''
                 )
                 msg = (
                     f'ORB-SLAM3 ({exe.name}) failed with {how} before writing a trajectory'
-                    f'{hint}; log {log}: {_log_tail(log)}'
+                    f'{hint}; log {log}: {log_tail(log)}'
                 )
             raise ThermbenchError(msg)
         if returncode != 0:

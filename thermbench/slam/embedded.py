@@ -11,11 +11,9 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.slam.backend import (
@@ -26,24 +24,9 @@ from thermbench.slam.backend import (
     SlamJob,
     SlamResult,
 )
+from thermbench.slam.process import describe_exit, end_group, log_tail
 
 INSTALL_HINT = "pip install 'thermbench[orbslam3]'"
-
-
-def log_tail(path: Path, lines: int = 5) -> str:
-    """The last lines of a log, joined with ' | ' for a one-line message."""
-    try:
-        text = path.read_text(errors='replace').strip().splitlines()
-    except OSError:
-        return '(no log)'
-    return ' | '.join(line.strip() for line in text[-lines:] if line.strip()) or '(empty log)'
-
-
-def _signal_name(code: int) -> str:
-    try:
-        return signal.Signals(-code).name
-    except ValueError:
-        return f'signal {-code}'
 
 
 def _available() -> bool:
@@ -92,7 +75,7 @@ class EmbeddedBackend:
             try:
                 code = child.wait(timeout=job.timeout_s)
             except subprocess.TimeoutExpired:
-                os.killpg(child.pid, signal.SIGKILL)
+                end_group(child)
                 child.wait()
                 msg = (
                     f'ORB-SLAM3 did not finish within {job.timeout_s:g} s on {job.sequence}; '
@@ -125,7 +108,7 @@ class EmbeddedBackend:
             result.trajectory = result.keyframes
             result.warnings.append('monocular: ORB-SLAM3 saves keyframe poses only')
         if code != 0:
-            how = _signal_name(code) if code < 0 else f'exit code {code}'
+            how = describe_exit(code)
             if result.trajectory is None:
                 msg = (
                     f'ORB-SLAM3 stopped ({how}) before writing a trajectory on '
