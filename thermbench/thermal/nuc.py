@@ -98,6 +98,10 @@ def median_difference(a: npt.NDArray[np.integer], b: npt.NDArray[np.integer]) ->
     each integer as the centre of a unit bin gives the median to a small fraction of a
     count. Computed from a histogram: a few ms for 640x512, no sort.
     """
+    if a.ndim == 2 and a.size > 80_000:
+        # A quarter of a large frame's pixels pins the median just as well, in a quarter
+        # of the time (this runs on every frame of a conversion).
+        a, b = a[::2, ::2], b[::2, ::2]
     d = a.astype(np.int32).ravel() - b.astype(np.int32).ravel()
     lo = int(d.min())
     hist = np.bincount(d - lo)

@@ -423,7 +423,8 @@ class Temporal(Refiner):
             return frame
         f = frame.astype(np.float32)
         if self.destripe:
-            stripes = np.median(f - cv2.blur(f, (9, 1)), axis=0)
+            # Every 4th row is enough for a column's median offset, at a quarter the cost.
+            stripes = np.median((f - cv2.blur(f, (9, 1)))[::4], axis=0)
             # Near the image's left and right edges the box filter sees the border, not
             # neighbours: a horizontal gradient would read as a stripe there.
             stripes[:4] = stripes[-4:] = 0.0
