@@ -291,3 +291,26 @@ def test_a_dying_orbslam3_child_is_a_clean_error_with_its_log(
     failed = next((tmp_path / 'runs' / 'broken').glob('*.failed'))
     rows = (failed / 'run_01' / 'tracking.csv').read_text().splitlines()
     assert len(rows) == 1 + 40  # it tracked up to the broken frame
+
+
+@pytest.mark.slow
+def test_monocular_mode_runs_and_keeps_keyframe_poses(
+    scenario_sequences: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = main(
+        [
+            'run-slam',
+            str(scenario_sequences['bright_line']),
+            '--mode',
+            'mono',
+            '--out',
+            str(tmp_path / 'runs'),
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code in (0, 1)  # monocular thermal may not initialise; it must not crash
+    if code == 0:
+        run_dir = tmp_path / 'runs' / 'bright_line' / 'latest' / 'run_01'
+        assert (run_dir / 'KeyFrameTrajectory.txt').is_file()
+        assert not (run_dir / 'CameraTrajectory.txt').exists()  # ORB-SLAM3 refuses it in mono
+        assert 'keyframe poses only' in out
