@@ -129,3 +129,19 @@ def test_orbslam3_loads_the_vocabulary_and_tracks_with_it(
     state, points = result.report['states'][0]
     assert state == 'OK'  # RGB-D initialises on the first frame with > 500 features
     assert points > 100
+
+
+def test_a_big_vocabulary_is_checked_on_a_sample(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from thermbench.slam import vocabulary as voc
+
+    shipped = voc.default_vocabulary()
+    monkeypatch.setattr(voc, 'FULL_CHECK_BYTES', 1000)
+    voc.check_vocabulary(shipped)  # well-formed: passes on its first 2000 nodes
+    lines = shipped.read_text().split('\n')
+    lines[7] = '0 1 12 34'
+    bad = tmp_path / 'bad.txt'
+    bad.write_text('\n'.join(lines))
+    with pytest.raises(InputError, match=r'bad\.txt:8'):
+        voc.check_vocabulary(bad)

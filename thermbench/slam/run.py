@@ -46,7 +46,7 @@ from thermbench.slam.backend import (
     SlamResult,
 )
 from thermbench.slam.settings import apply_overrides, parse_settings, validate_settings
-from thermbench.slam.vocabulary import default_vocabulary, read_vocabulary
+from thermbench.slam.vocabulary import check_vocabulary, default_vocabulary
 
 log = logging.getLogger(__name__)
 
@@ -176,7 +176,7 @@ def resolve_vocabulary(vocabulary: Path | None) -> Path:
 
     """
     path = vocabulary or default_vocabulary()
-    read_vocabulary(path)
+    check_vocabulary(path)
     return path
 
 

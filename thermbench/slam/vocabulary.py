@@ -352,6 +352,10 @@ def read_vocabulary(path: Path) -> Vocabulary:
     except (OSError, UnicodeDecodeError) as err:
         msg = f'{path}: cannot read the vocabulary ({err})'
         raise InputError(msg) from None
+    return _parse_vocabulary(text, path)
+
+
+def _parse_vocabulary(text: str, path: Path) -> Vocabulary:
     lines = text.split('\n')
     head = lines[0].split()
     try:
@@ -399,6 +403,37 @@ def read_vocabulary(path: Path) -> Vocabulary:
         msg = f'{path}: the vocabulary has no words'
         raise InputError(msg)
     return Vocabulary(k, levels, parent, is_leaf, descriptor, weight, scoring, weighting)
+
+
+#: Vocabularies larger than this (the official ORBvoc.txt is 139 MB) are checked on a
+#: sample before a run: a full parse in Python would take longer than the run.
+FULL_CHECK_BYTES = 16 * 1024 * 1024
+
+
+def check_vocabulary(path: Path) -> None:
+    """Check a vocabulary before ORB-SLAM3 loads it: all of a small one, a sample of a big one.
+
+    Raises:
+        InputError: The file is missing or malformed; the message names file and line.
+
+    """
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size <= FULL_CHECK_BYTES:
+        read_vocabulary(path)
+        return
+    with path.open('rb') as f:
+        head = b''.join(f.readline() for _ in range(2001)).rstrip(b'\n')
+    try:
+        text = head.decode('ascii')
+    except UnicodeDecodeError:
+        msg = f'{path}: not a DBoW2 text vocabulary (non-ASCII bytes near the start)'
+        raise InputError(msg) from None
+    try:
+        _parse_vocabulary(text, path)
+    except InputError as err:
+        # A sample cut inside the tree may hold no words yet; only malformed lines matter.
+        if 'has no words' not in str(err):
+            raise
 
 
 def default_vocabulary() -> Path:
