@@ -9,7 +9,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from thermbench import __version__
-from thermbench.cli import convert, inspect, run_slam, simulate, vocab
+from thermbench.cli import ate, convert, depth_eval, inspect, run, run_slam, simulate, vocab
 from thermbench.errors import ThermbenchError
 
 if TYPE_CHECKING:
@@ -17,7 +17,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
-COMMANDS = (simulate, inspect, convert, run_slam, vocab)
+COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, run)
 
 
 class _Parser(argparse.ArgumentParser):

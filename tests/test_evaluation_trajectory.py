@@ -1,0 +1,203 @@
+"""``thermbench.evaluation.trajectory``: evo's numbers, per-axis errors, coverage, bad input."""
+
+from __future__ import annotations
+
+import copy
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from evo.core import metrics, sync
+from evo.tools import file_interface
+from scipy.spatial.transform import Rotation
+
+from thermbench.errors import InputError
+from thermbench.evaluation.trajectory import Trajectory, ate, coverage, read_tum
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+STATS = ('rmse', 'mean', 'median', 'std', 'min', 'max')
+
+
+def make_gt(n: int = 600, period: float = 0.033) -> Trajectory:
+    s = np.arange(n) * period
+    xyz = np.c_[np.sin(0.6 * s), 0.5 * np.cos(0.4 * s), 0.2 * np.sin(1.1 * s) + 1.0]
+    rot = Rotation.from_euler('zyx', np.c_[0.3 * s, 0.2 * np.sin(s), 0.1 * np.cos(0.5 * s)])
+    return Trajectory(1.7e9 + s, xyz, rot.as_quat(), 'gt')
+
+
+def orbslam_like(gt: Trajectory, *, seed: int = 3, scale: float = 0.6) -> Trajectory:
+    """The ground truth in another frame, scaled (monocular) and noisy, stamps jittered."""
+    rng = np.random.default_rng(seed)
+    r = Rotation.from_euler('xyz', [0.3, -0.2, 1.1])
+    xyz = scale * r.apply(gt.xyz) + np.array([0.5, -2.0, 0.3]) + rng.normal(0, 0.01, gt.xyz.shape)
+    rot = (
+        r
+        * Rotation.from_quat(gt.quat_xyzw)
+        * Rotation.from_rotvec(rng.normal(0, 0.01, gt.xyz.shape))
+    )
+    stamps = gt.stamps_s + rng.uniform(-0.004, 0.004, len(gt))
+    return Trajectory(stamps, xyz, rot.as_quat(), 'est')
+
+
+def write(path: Path, t: Trajectory) -> Path:
+    np.savetxt(path, np.c_[t.stamps_s, t.xyz, t.quat_xyzw], fmt='%.9f')
+    return path
+
+
+def evo_stats(
+    gt_file: Path, est_file: Path, align: str, relation: metrics.PoseRelation
+) -> dict[str, float]:
+    gt = file_interface.read_tum_trajectory_file(str(gt_file))
+    est = file_interface.read_tum_trajectory_file(str(est_file))
+    gt, est = sync.associate_trajectories(gt, est, max_diff=0.02)
+    est = copy.deepcopy(est)
+    if align in ('se3', 'sim3'):
+        est.align(gt, correct_scale=align == 'sim3')
+    elif align == 'origin':
+        est.align_origin(gt)
+    ape = metrics.APE(relation)
+    ape.process_data((gt, est))
+    return dict(ape.get_all_statistics())
+
+
+@pytest.mark.parametrize('align', ['se3', 'sim3', 'origin', 'none'])
+@pytest.mark.parametrize('case', ['orbslam_like', 'hand_made'])
+def test_euclidean_and_rotation_statistics_equal_evo_ape(
+    tmp_path: Path, align: str, case: str
+) -> None:
+    if case == 'orbslam_like':
+        gt = make_gt()
+        est = orbslam_like(gt)
+    else:  # a square with one pose off by (0.1, 0, 0) and a small rotation
+        xyz = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0.5]], dtype=float)
+        q = Rotation.identity(5).as_quat()
+        gt = Trajectory(np.arange(5.0), xyz, q)
+        moved = xyz.copy()
+        moved[2] += [0.1, 0, 0]
+        est = Trajectory(np.arange(5.0), moved, Rotation.from_rotvec([[0, 0, 0.05]] * 5).as_quat())
+    g, e = write(tmp_path / 'gt.txt', gt), write(tmp_path / 'est.txt', est)
+    r = ate(groundtruth=g, estimate=e, align=align)  # type: ignore[arg-type]
+    ref = evo_stats(g, e, align, metrics.PoseRelation.translation_part)
+    for k in STATS:
+        assert getattr(r.translation, k) == pytest.approx(ref[k], abs=1e-9), k
+    rot = evo_stats(g, e, align, metrics.PoseRelation.rotation_angle_deg)
+    for k in STATS:
+        assert getattr(r.rotation_deg, k) == pytest.approx(rot[k], abs=1e-6), k
+
+
+def test_rpe_equals_evo_rpe_in_metres_and_frames(tmp_path: Path) -> None:
+    gt = make_gt()
+    g, e = write(tmp_path / 'gt.txt', gt), write(tmp_path / 'est.txt', orbslam_like(gt, scale=1.0))
+    gt_e = file_interface.read_tum_trajectory_file(str(g))
+    est_e = file_interface.read_tum_trajectory_file(str(e))
+    gt_e, est_e = sync.associate_trajectories(gt_e, est_e, max_diff=0.02)
+    est_e = copy.deepcopy(est_e)
+    est_e.align(gt_e)
+    for delta, unit, evo_unit in ((0.5, 'm', metrics.Unit.meters), (10, 'f', metrics.Unit.frames)):
+        rpe = metrics.RPE(metrics.PoseRelation.translation_part, delta, evo_unit, all_pairs=False)
+        rpe.process_data((gt_e, est_e))
+        ref = rpe.get_all_statistics()
+        r = ate(groundtruth=g, estimate=e, delta=delta, delta_unit=unit)  # type: ignore[arg-type]
+        assert r.rpe is not None
+        for k in STATS:
+            assert getattr(r.rpe, k) == pytest.approx(ref[k], abs=1e-9), (unit, k)
+
+
+def test_constant_offset_on_one_axis_shows_on_that_axis_only() -> None:
+    gt = make_gt()
+    est = Trajectory(gt.stamps_s, gt.xyz + np.array([0.0, 0.25, 0.0]), gt.quat_xyzw)
+    r = ate(groundtruth=gt, estimate=est, align='none')
+    assert r.y.rmse == pytest.approx(0.25)
+    assert r.y.mean_abs == pytest.approx(0.25)
+    assert r.x.rmse == pytest.approx(0.0, abs=1e-12)
+    assert r.z.rmse == pytest.approx(0.0, abs=1e-12)
+
+
+def test_per_axis_rmses_combine_to_the_euclidean_rmse() -> None:
+    gt = make_gt()
+    r = ate(groundtruth=gt, estimate=orbslam_like(gt), align='sim3')
+    assert np.sqrt(r.x.rmse**2 + r.y.rmse**2 + r.z.rmse**2) == pytest.approx(
+        r.translation.rmse, rel=1e-12
+    )
+    assert r.alignment.scale == pytest.approx(1 / 0.6, rel=1e-2)
+
+
+def test_estimate_covering_a_tenth_has_coverage_of_a_tenth() -> None:
+    gt = make_gt(n=1000)
+    part = slice(400, 500)
+    est = Trajectory(gt.stamps_s[part], gt.xyz[part], gt.quat_xyzw[part])
+    r = ate(groundtruth=gt, estimate=est)
+    assert r.coverage.fraction == pytest.approx(0.1, abs=0.005)
+    assert r.coverage.matched == 100
+    assert r.coverage.longest_gap_s == pytest.approx(gt.stamps_s[-1] - gt.stamps_s[499], rel=1e-6)
+
+
+def test_a_gap_in_the_estimate_is_not_covered() -> None:
+    stamps = np.arange(100.0)
+    matched = np.r_[stamps[:40], stamps[60:]]
+    c = coverage(stamps, matched, len(matched))
+    assert c.fraction == pytest.approx(78 / 99)
+    assert c.longest_gap_s == pytest.approx(21.0)
+
+
+def test_ok_share_comes_from_tracking_csv_beside_the_estimate(tmp_path: Path) -> None:
+    gt = make_gt()
+    run = tmp_path / 'run_01'
+    run.mkdir()
+    write(run / 'CameraTrajectory.txt', gt)
+    rows = ['stamp,state,tracked_points,ms,keyframe']
+    rows += [f'{t},OK,{0 if i % 4 == 0 else 50},1.0,0' for i, t in enumerate(gt.stamps_s)]
+    (run / 'tracking.csv').write_text('\n'.join(rows) + '\n')
+    r = ate(groundtruth=gt, estimate=run)
+    assert r.ok_fraction == pytest.approx(0.75)
+    assert r.label == 'run_01'
+
+
+@pytest.mark.parametrize(
+    ('text', 'message'),
+    [
+        ('1 2 3 4 0 0 0\n', 'expected 8 columns'),
+        ('1 2 3 nan 0 0 0 1\n', 'NaN'),
+        ('2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n', 'stamps must increase'),
+        (
+            '1700000000000000000 0 0 0 0 0 0 1\n',
+            'stamps look like nanoseconds; pass --stamp-scale 1e-9',
+        ),
+        ('# only a comment\n', 'no poses'),
+    ],
+)
+def test_bad_trajectory_files_name_the_file(tmp_path: Path, text: str, message: str) -> None:
+    path = tmp_path / 'bad.txt'
+    path.write_text(text)
+    with pytest.raises(InputError, match=message) as err:
+        read_tum(path)
+    assert str(path) in str(err.value)
+
+
+def test_no_overlap_too_few_poses_and_degenerate_sim3_are_input_errors() -> None:
+    gt = make_gt()
+    later = Trajectory(gt.stamps_s + 1000.0, gt.xyz, gt.quat_xyzw)
+    with pytest.raises(InputError, match='no pose within'):
+        ate(groundtruth=gt, estimate=later)
+    two = Trajectory(gt.stamps_s[:2], gt.xyz[:2], gt.quat_xyzw[:2])
+    with pytest.raises(InputError, match='needs at least 3'):
+        ate(groundtruth=gt, estimate=two)
+    still = Trajectory(gt.stamps_s, np.zeros_like(gt.xyz), gt.quat_xyzw)
+    with pytest.raises(InputError, match='same place'):
+        ate(groundtruth=gt, estimate=still, align='sim3')
+    line = Trajectory(
+        gt.stamps_s, np.c_[gt.stamps_s - gt.stamps_s[0], 0 * gt.xyz[:, :2]], gt.quat_xyzw
+    )
+    with pytest.raises(InputError, match='collinear'):
+        ate(groundtruth=gt, estimate=line, align='sim3')
+
+
+def test_stamp_scale_reads_nanosecond_files(tmp_path: Path) -> None:
+    gt = make_gt()
+    ns = Trajectory(np.round(gt.stamps_s * 1e9), gt.xyz, gt.quat_xyzw)
+    path = write(tmp_path / 'ns.txt', ns)
+    r = ate(groundtruth=gt, estimate=path, stamp_scale=1e-9)
+    assert r.coverage.matched == len(gt)
+    assert r.translation.rmse < 1e-6

@@ -1,0 +1,106 @@
+"""``thermbench run PIPELINE``: checked pipeline files, the whole job, reuse of stages."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from thermbench.cli.main import main
+from thermbench.errors import InputError
+from thermbench.pipeline import load_pipeline
+
+pytest.importorskip('pyorbslam3', reason='the orbslam3 extra is part of the test install')
+
+ROOT = Path(__file__).parents[1]
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / 'p.toml'
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ('text', 'needle'),
+    [
+        ('[input]\nbag = "x.bag"\n[slam]\nrunz = 3\n', "p.toml:4: unknown key 'runz' in [slam]"),
+        ('[input]\nbag = "x.bag"\n[slam]\nruns = "three"\n', 'p.toml:4: [slam] runs must be int'),
+        ('[input]\nbag = "x.bag"\n[slam]\nruns = true\n', 'p.toml:4: [slam] runs must be int'),
+        ('[input]\nbag = "x.bag"\n[slma]\nruns = 3\n', 'unknown table [slma]'),
+        ('[convert]\nrefine = "minmax"\n', 'needs bag'),
+        ('[input\nbag = 1\n', 'not valid TOML'),
+    ],
+)
+def test_bad_pipeline_files_name_the_file_line_and_key(
+    tmp_path: Path, text: str, needle: str
+) -> None:
+    with pytest.raises(InputError) as err:
+        load_pipeline(_write(tmp_path, text))
+    assert needle in str(err.value)
+
+
+def test_set_overrides_a_value_with_its_toml_type(tmp_path: Path) -> None:
+    pipe = load_pipeline(
+        _write(tmp_path, '[input]\nbag = "x.bag"\n[slam]\nruns = 3\n'),
+        ['slam.runs=5', 'convert.refine=minmax'],
+    )
+    assert pipe.table('slam')['runs'] == 5
+    assert pipe.table('convert')['refine'] == 'minmax'
+    assert pipe.table('input')['bag'] == str((tmp_path / 'x.bag').resolve())
+    with pytest.raises(InputError, match=r'TABLE\.KEY=VALUE'):
+        load_pipeline(_write(tmp_path, '[input]\nbag = "x.bag"\n'), ['runs=5'])
+
+
+def test_the_shipped_pipelines_are_valid() -> None:
+    for path in sorted((ROOT / 'pipelines').glob('*.toml')):
+        load_pipeline(path)
+
+
+def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = [
+        'run',
+        str(ROOT / 'pipelines' / 'demo.toml'),
+        '--out',
+        str(tmp_path),
+        '--set',
+        'slam.runs=1',
+    ]
+    assert main(argv) == 0
+    first = capsys.readouterr().out
+    assert 'sequence converted' in first
+    out = tmp_path / 'demo'
+    report = json.loads((out / 'report.json').read_text())
+    assert report['metrics']['ok_fraction_median'] > 0.9
+    assert report['metrics']['rmse_median'] < 0.3
+    md = (out / 'report.md').read_text()
+    assert '| X RMSE |' in md and '| Euclidean RMSE |' in md
+    for fig in report['figures']:
+        assert (out / fig).stat().st_size > 10_000
+        assert f'({fig})' in md
+    assert json.loads((out / 'pipeline.json').read_text())['name'] == 'demo'
+    mtime = (out / 'sequence' / 'rgb.txt').stat().st_mtime
+    assert main(argv) == 0
+    assert 'sequence reused' in capsys.readouterr().out
+    assert (out / 'sequence' / 'rgb.txt').stat().st_mtime == mtime
+    # A changed [convert] converts again.
+    assert main([*argv, '--set', 'convert.every=2']) == 0
+    assert 'sequence converted' in capsys.readouterr().out
+
+
+def test_a_failing_stage_is_named_and_earlier_stages_are_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pipeline = _write(
+        tmp_path,
+        f'[pipeline]\nname = "broken"\n[input]\nbag = '
+        f'"{ROOT / "examples" / "data" / "dark_circle.bag"}"\n'
+        '[slam]\nruns = 1\nset = ["Camera.width=999"]\n',
+    )
+    assert main(['run', str(pipeline), '--out', str(tmp_path / 'out')]) == 2
+    err = capsys.readouterr().err
+    assert 'Camera.width' in err and len(err.strip().splitlines()) == 1
+    assert (tmp_path / 'out' / 'broken' / 'sequence' / 'stage.json').is_file()

@@ -1,0 +1,259 @@
+"""``thermbench ate GT EST [EST...]``: trajectory error, per axis, with coverage and figures.
+
+Prints one table row per estimate (a session directory gives one row per run and its
+median and spread); ``--json``, ``--csv`` and ``--plot`` write results, atomically and
+never over existing files without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from thermbench.errors import InputError, ThermbenchError
+from thermbench.evaluation.trajectory import (
+    ALIGNMENTS,
+    AteResult,
+    SessionAte,
+    ate,
+    ate_session,
+    is_session,
+    read_tum,
+    resolve_groundtruth,
+)
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from thermbench.evaluation.trajectory import Spread
+
+
+def register(sub: Any) -> None:
+    """Add the ``ate`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'ate',
+        help='absolute trajectory error per axis, with coverage, RPE and paper figures',
+        description='Compare estimates (TUM files, run-slam run or session directories) with '
+        'a ground truth (a TUM file or a sequence directory). The Euclidean numbers equal '
+        "evo_ape's for the same alignment; per-axis errors and coverage are added.",
+    )
+    p.add_argument('groundtruth', metavar='GT', type=Path)
+    p.add_argument('estimates', metavar='EST', type=Path, nargs='+')
+    p.add_argument('--max-dt', type=float, default=0.02, metavar='S',
+                   help='largest stamp difference of a matched pair (default 0.02 s)')  # fmt: skip
+    p.add_argument('--t-offset', type=float, default=0.0, metavar='S',
+                   help="added to the estimates' stamps before matching")  # fmt: skip
+    p.add_argument('--align', choices=ALIGNMENTS, default='se3',
+                   help='se3 (default), sim3 (with scale: monocular), origin, none')  # fmt: skip
+    p.add_argument('--n-align', type=int, metavar='K', help='align on the first K poses only')
+    p.add_argument('--delta', type=float, default=1.0, help='RPE pair distance (default 1)')
+    p.add_argument('--delta-unit', choices=('m', 's', 'f'), default='m',
+                   help='RPE delta unit: metres, seconds or frames (default m)')  # fmt: skip
+    p.add_argument('--stamp-scale', type=float, default=1.0, metavar='F',
+                   help='multiply file stamps by F (1e-9 for nanoseconds)')  # fmt: skip
+    p.add_argument('--label', action='append', default=[], metavar='NAME',
+                   help='name of each estimate, in order (repeatable)')  # fmt: skip
+    p.add_argument('--json', type=Path, metavar='FILE', help='write every number as JSON')
+    p.add_argument('--csv', type=Path, metavar='FILE',
+                   help='write per-pose errors: label,stamp,ex,ey,ez,e')  # fmt: skip
+    p.add_argument('--plot', type=Path, nargs='?', const=Path('ate_figures'), metavar='DIR',
+                   help='write figures into DIR (default ate_figures/)')  # fmt: skip
+    p.add_argument('--format', dest='fmt', choices=('png', 'pdf'), default='png')
+    p.add_argument('--force', action='store_true', help='replace existing output files')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate every estimate, print the table, write what was asked for."""
+    if args.label and len(args.label) != len(args.estimates):
+        msg = f'{len(args.label)} --label for {len(args.estimates)} estimates; give one each'
+        raise InputError(msg)
+    outputs = [p for p in (args.json, args.csv) if p is not None]
+    if args.plot is not None:
+        from thermbench.evaluation.plots import figure_paths
+
+        outputs += figure_paths(args.plot, args.fmt)
+    if not args.force and (existing := [str(p) for p in outputs if p.exists()]):
+        msg = f'{", ".join(existing)} exist(s); pass --force to replace'
+        raise InputError(msg)
+    gt = read_tum(resolve_groundtruth(args.groundtruth), stamp_scale=args.stamp_scale)
+    options: dict[str, Any] = {
+        'max_dt': args.max_dt,
+        't_offset': args.t_offset,
+        'align': args.align,
+        'n_align': args.n_align,
+        'delta': args.delta,
+        'delta_unit': args.delta_unit,
+        'stamp_scale': args.stamp_scale,
+    }
+    rows: list[AteResult] = []
+    sessions: list[tuple[str, SessionAte]] = []
+    for i, est in enumerate(args.estimates):
+        label = args.label[i] if args.label else None
+        if is_session(est):
+            s = ate_session(groundtruth=gt, session=est, **options)
+            name = label or est.name
+            several = len(args.estimates) > 1
+            for r in s.runs:
+                rows.append(_relabel(r, f'{name}/{r.label}' if several else r.label))
+            sessions.append((name, s))
+        else:
+            rows.append(ate(groundtruth=gt, estimate=est, label=label, **options))
+    print(format_table(rows, sessions))
+    if args.json is not None:
+        _write_atomic(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
+    if args.csv is not None:
+        _write_atomic(args.csv, _csv(rows))
+    if args.plot is not None:
+        from thermbench.evaluation.plots import write_figures
+
+        try:
+            written = write_figures(args.plot, gt, rows, fmt=args.fmt)
+        except OSError as err:
+            msg = f'{args.plot}: cannot write figures ({err})'
+            raise ThermbenchError(msg) from None
+        for path in written:
+            print(f'wrote {path}')
+    return 0
+
+
+def _relabel(r: AteResult, label: str) -> AteResult:
+    from dataclasses import replace
+
+    return replace(r, label=label)
+
+
+_COLUMNS = (
+    ('matched', 'poses', '{:.0f}'),
+    ('coverage', 'cover', '{:.0%}'),
+    ('ok_fraction', 'OK', '{:.0%}'),
+    ('rmse_x', 'x rmse', '{:.3f}'),
+    ('rmse_y', 'y rmse', '{:.3f}'),
+    ('rmse_z', 'z rmse', '{:.3f}'),
+    ('rmse', 'rmse', '{:.3f}'),
+    ('mean', 'mean', '{:.3f}'),
+    ('median', 'median', '{:.3f}'),
+    ('max', 'max', '{:.3f}'),
+    ('rot_rmse_deg', 'rot deg', '{:.2f}'),
+    ('rpe_rmse', 'rpe', '{:.3f}'),
+)
+
+
+def _cell(fmt: str, value: float | None) -> str:
+    return '-' if value is None else fmt.format(value)
+
+
+def format_table(rows: Sequence[AteResult], sessions: Sequence[tuple[str, SessionAte]]) -> str:
+    """The printed table: one row per estimate (metres), then each session's median [min, max]."""
+    head = ['estimate', *(h for _, h, _ in _COLUMNS)]
+    body = [[r.label, *(_cell(f, r.summary()[k]) for k, _, f in _COLUMNS)] for r in rows]
+    for name, s in sessions:
+        prefix = f'{name}: ' if len(sessions) > 1 or len(rows) > len(s.runs) else ''
+        body.append(
+            [f'{prefix}median', *(_median_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
+        )
+        body.append(
+            [f'{prefix}min..max', *(_range_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
+        )
+    widths = [max(len(row[c]) for row in [head, *body]) for c in range(len(head))]
+    lines = [
+        '  '.join(
+            cell.ljust(w) if c == 0 else cell.rjust(w)
+            for c, (cell, w) in enumerate(zip(row, widths, strict=True))
+        )
+        for row in [head, *body]
+    ]
+    notes = [
+        f'{name}: {len(s.failed)} run(s) not evaluated: '
+        + '; '.join(f'{p.name}: {why}' for p, why in s.failed)
+        for name, s in sessions
+        if s.failed
+    ]
+    align = rows[0].alignment.method if rows else ''
+    delta, unit = rows[0].rpe_delta if rows else (0.0, 'm')
+    footer = f'errors in metres, alignment {align}, RPE over {delta:g} {unit}'
+    return '\n'.join([*lines, footer, *notes])
+
+
+def _median_cell(s: Spread | None, fmt: str) -> str:
+    return '-' if s is None else fmt.format(s.median)
+
+
+def _range_cell(s: Spread | None, fmt: str) -> str:
+    return '-' if s is None else f'{fmt.format(s.min)}..{fmt.format(s.max)}'
+
+
+def _result_json(r: AteResult) -> dict[str, Any]:
+    return {
+        'label': r.label,
+        'estimate': None if r.estimate is None else str(r.estimate),
+        'x': asdict(r.x),
+        'y': asdict(r.y),
+        'z': asdict(r.z),
+        'translation': asdict(r.translation),
+        'rotation_deg': asdict(r.rotation_deg),
+        'rpe': None if r.rpe is None else asdict(r.rpe),
+        'rpe_delta': {'value': r.rpe_delta[0], 'unit': r.rpe_delta[1]},
+        'coverage': asdict(r.coverage),
+        'ok_fraction': r.ok_fraction,
+        'alignment': {
+            'method': r.alignment.method,
+            'rotation': r.alignment.rotation.tolist(),
+            'translation': r.alignment.translation.tolist(),
+            'scale': r.alignment.scale,
+            'poses_used': r.alignment.poses_used,
+        },
+    }
+
+
+def _json(
+    args: argparse.Namespace, rows: Sequence[AteResult], sessions: Sequence[tuple[str, SessionAte]]
+) -> dict[str, Any]:
+    return {
+        'groundtruth': str(args.groundtruth),
+        'options': {
+            'max_dt': args.max_dt,
+            't_offset': args.t_offset,
+            'align': args.align,
+            'n_align': args.n_align,
+            'delta': args.delta,
+            'delta_unit': args.delta_unit,
+            'stamp_scale': args.stamp_scale,
+        },
+        'estimates': [_result_json(r) for r in rows],
+        'sessions': [
+            {
+                'name': name,
+                'session': str(s.session),
+                'summary': {k: asdict(v) for k, v in s.summary.items()},
+                'failed': [{'run': str(p), 'error': why} for p, why in s.failed],
+            }
+            for name, s in sessions
+        ],
+    }
+
+
+def _csv(rows: Sequence[AteResult]) -> str:
+    lines = ['label,stamp,ex,ey,ez,e']
+    for r in rows:
+        err = r.errors
+        for t, x, y, z, e in zip(err.stamps_s, err.ex, err.ey, err.ez, err.e, strict=True):
+            lines.append(f'{r.label},{t:.6f},{x:.6f},{y:.6f},{z:.6f},{e:.6f}')
+    return '\n'.join(lines) + '\n'
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same directory."""
+    tmp = path.with_name(f'.{path.name}.tmp')
+    try:
+        if path.parent != Path():
+            path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text, encoding='utf-8')
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        msg = f'{path}: cannot write ({err.strerror or err})'
+        raise ThermbenchError(msg) from None

@@ -1,0 +1,57 @@
+"""``thermbench depth-eval PRED GT``: Eigen et al. depth metrics and temporal consistency."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from thermbench.cli.ate import _write_atomic
+from thermbench.errors import InputError
+from thermbench.evaluation.depth import depth_metrics, load_pair
+
+
+def register(sub: Any) -> None:
+    """Add the ``depth-eval`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'depth-eval',
+        help='depth error (AbsRel, RMSE, a1..a3) of predicted against true depth maps',
+        description='PRED and GT are TUM sequence directories (depth/, depth_gt/), folders '
+        'of 16-bit PNGs matched by file name, or .npy stacks in metres.',
+    )
+    p.add_argument('pred', metavar='PRED', type=Path)
+    p.add_argument('gt', metavar='GT', type=Path)
+    p.add_argument('--factor', type=float, default=5000.0, help='PNG units per metre (5000)')
+    p.add_argument('--min-depth', type=float, default=1e-3, metavar='M')
+    p.add_argument('--max-depth', type=float, default=10.0, metavar='M')
+    p.add_argument('--median-scaling', action='store_true', help='per-image median scaling')
+    p.add_argument('--json', type=Path, metavar='FILE')
+    p.add_argument('--force', action='store_true', help='replace an existing --json file')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the metrics in one table row; optionally write them as JSON."""
+    if args.json is not None and args.json.exists() and not args.force:
+        msg = f'{args.json} exists; pass --force to replace it'
+        raise InputError(msg)
+    pred, gt, names = load_pair(args.pred, args.gt, factor=args.factor)
+    m = depth_metrics(
+        pred=pred,
+        gt=gt,
+        min_depth=args.min_depth,
+        max_depth=args.max_depth,
+        median_scaling=args.median_scaling,
+    )
+    head = ['images', 'abs_rel', 'sq_rel', 'rmse', 'rmse_log', 'a1', 'a2', 'a3', 'temporal']
+    temporal = '-' if m.temporal is None else f'{m.temporal:.4f}'
+    row = [str(m.images), *(f'{getattr(m, k):.4f}' for k in head[1:-1]), temporal]
+    widths = [max(len(h), len(c)) for h, c in zip(head, row, strict=True)]
+    print('  '.join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+    print('  '.join(c.rjust(w) for c, w in zip(row, widths, strict=True)))
+    if args.json is not None:
+        out = {'pred': str(args.pred), 'gt': str(args.gt), 'files': names, **asdict(m)}
+        _write_atomic(args.json, json.dumps(out, indent=2) + '\n')
+    return 0

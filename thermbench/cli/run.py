@@ -1,0 +1,51 @@
+"""``thermbench run PIPELINE``: a pipelines/*.toml experiment, end to end."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from thermbench.pipeline import run_pipeline
+
+
+def register(sub: Any) -> None:
+    """Add the ``run`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'run',
+        help='run a pipeline file: convert, run-slam, ate, report',
+        description='Run a declarative pipeline (pipelines/*.toml) and write its report. '
+        'The converted sequence is reused when the bag and [convert] did not change.',
+    )
+    p.add_argument('pipeline', metavar='PIPELINE', type=Path)
+    p.add_argument(
+        '--set',
+        dest='overrides',
+        action='append',
+        default=[],
+        metavar='TABLE.KEY=VALUE',
+        help='override a value, e.g. slam.runs=5',
+    )
+    p.add_argument(
+        '--out',
+        type=Path,
+        default=Path('out'),
+        metavar='DIR',
+        help='where pipeline results go (default out/)',
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run and say where the report is."""
+    result = run_pipeline(args.pipeline, overrides=args.overrides, out_root=args.out)
+    rmse, ok = result.metrics.get('rmse_median'), result.metrics.get('ok_fraction_median')
+    times = ', '.join(f'{k} {v:.1f} s' for k, v in result.stage_s.items())
+    print(
+        f'{result.out_dir.name}: ATE RMSE (median) '
+        f'{"-" if rmse is None else f"{rmse:.3f} m"}, tracked '
+        f'{"-" if ok is None else f"{ok:.0%}"}; sequence '
+        f'{"reused" if result.reused_sequence else "converted"}; {times}'
+    )
+    print(f'report: {result.report_md}')
+    return 0

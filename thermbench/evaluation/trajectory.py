@@ -1,0 +1,726 @@
+"""Absolute trajectory error with per-axis errors, rotation, RPE and coverage.
+
+``ate`` associates an estimate with the ground truth by nearest stamp (``max_dt``, an
+optional ``t_offset``), aligns it with evo's Umeyama (``se3``, ``sim3``), evo's origin
+alignment or not at all, and reports what evo's APE reports (the Euclidean statistics
+equal ``evo_ape``'s translation part for the same alignment) plus what evo does not: the
+error per axis, the share of the ground-truth time the estimate covers, the longest gap,
+and the share of frames ORB-SLAM3 tracked OK (from ``tracking.csv``). An ATE over a tenth
+of the trajectory must not look like success.
+
+Inputs are TUM trajectory files (ORB-SLAM3's ``CameraTrajectory.txt`` and
+``KeyFrameTrajectory.txt`` included), ``run-slam`` run directories, and, through
+``ate_session``, a whole session of runs, summarised by median and spread.
+
+Deliberately not here: plotting (``thermbench.evaluation.plots``), writing files, and
+association by interpolation (poses are matched, never resampled, as in the TUM tools).
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+from evo.core import geometry, sync
+from evo.core.trajectory import PoseTrajectory3D
+from scipy.spatial.transform import Rotation
+
+from thermbench.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy.typing as npt
+
+    Array = npt.NDArray[np.float64]
+
+Align = Literal['se3', 'sim3', 'origin', 'none']
+DeltaUnit = Literal['m', 's', 'f']
+
+ALIGNMENTS: tuple[Align, ...] = ('se3', 'sim3', 'origin', 'none')
+CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
+TRACKING_CSV = 'tracking.csv'
+#: A gap between consecutive matched poses longer than this many median periods is
+#: counted as not covered.
+GAP_PERIODS = 3.0
+#: Stamps above this are not seconds since 1970 (that is ~1.7e9) but nanoseconds.
+_NS_STAMP = 1e12
+_MIN_POSES: dict[str, int] = {'se3': 3, 'sim3': 3, 'origin': 1, 'none': 1}
+_SPLIT = re.compile(r'[\s,]+')
+_RUN_DIR = re.compile(r'run_\d+')
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Stamped camera-to-world poses, as a TUM file holds them.
+
+    Attributes:
+        stamps_s: (N,) float64 stamps in seconds, strictly increasing.
+        xyz: (N, 3) float64 positions in metres.
+        quat_xyzw: (N, 4) float64 unit quaternions, TUM order (qx qy qz qw).
+        name: What the trajectory is called in tables and legends.
+        path: The file it was read from, if any.
+
+    """
+
+    stamps_s: Array
+    xyz: Array
+    quat_xyzw: Array
+    name: str = ''
+    path: Path | None = None
+
+    def __len__(self) -> int:
+        return len(self.stamps_s)
+
+    def to_evo(self, *, stamp_offset_s: float = 0.0) -> PoseTrajectory3D:
+        """The trajectory as evo's ``PoseTrajectory3D`` (quaternions in evo's wxyz order)."""
+        return PoseTrajectory3D(
+            positions_xyz=self.xyz,
+            orientations_quat_wxyz=self.quat_xyzw[:, [3, 0, 1, 2]],
+            timestamps=self.stamps_s + stamp_offset_s,
+        )
+
+
+@dataclass(frozen=True)
+class AxisStats:
+    """Error statistics of one axis of e = p_est_aligned - p_gt (metres)."""
+
+    mean_abs: float
+    rmse: float
+    max_abs: float
+
+
+@dataclass(frozen=True)
+class Stats:
+    """evo's statistics of a per-pose error: rmse, mean, median, std, min, max."""
+
+    rmse: float
+    mean: float
+    median: float
+    std: float
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How much of the ground truth the estimate covers.
+
+    Attributes:
+        fraction: Share of the ground truth's time span lying between consecutive matched
+            poses no more than ``GAP_PERIODS`` median periods apart (0..1).
+        longest_gap_s: The longest stretch of ground truth without a matched pose,
+            including before the first and after the last.
+        matched: Matched pose pairs.
+        estimate_poses: Poses in the estimate.
+        groundtruth_span_s: The ground truth's time span.
+
+    """
+
+    fraction: float
+    longest_gap_s: float
+    matched: int
+    estimate_poses: int
+    groundtruth_span_s: float
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """Per matched pose: the stamp (ground truth's clock), positions and error vector.
+
+    All arrays have length M (matched poses); ``gt_xyz`` and ``est_xyz`` are (M, 3), the
+    estimate after alignment.
+    """
+
+    stamps_s: Array
+    gt_xyz: Array
+    est_xyz: Array
+    ex: Array
+    ey: Array
+    ez: Array
+    e: Array
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """The similarity applied to the estimate: p' = scale * rotation @ p + translation."""
+
+    method: Align
+    rotation: Array
+    translation: Array
+    scale: float
+    poses_used: int
+
+
+@dataclass(frozen=True)
+class AteResult:
+    """Everything ``ate`` measures for one estimate against one ground truth.
+
+    Attributes:
+        label: The estimate's name.
+        estimate: The estimate's file, if it came from one.
+        x, y, z: Per-axis statistics.
+        translation: Euclidean statistics (metres); equal evo APE's translation part.
+        rotation_deg: evo APE's rotation angle statistics (degrees).
+        rpe: evo RPE translation statistics over ``rpe_delta`` (None when the estimate
+            has no pose pair that far apart).
+        rpe_delta: The RPE delta and its unit ('m', 's' or 'f' for frames).
+        coverage: See ``Coverage``.
+        ok_fraction: Share of frames tracked OK in ``tracking.csv`` (None without one).
+        alignment: The alignment applied.
+        errors: Per-pose arrays for CSV files and plots.
+
+    """
+
+    label: str
+    estimate: Path | None
+    x: AxisStats
+    y: AxisStats
+    z: AxisStats
+    translation: Stats
+    rotation_deg: Stats
+    rpe: Stats | None
+    rpe_delta: tuple[float, DeltaUnit]
+    coverage: Coverage
+    ok_fraction: float | None
+    alignment: Alignment
+    errors: PoseErrors = field(repr=False)
+
+    def summary(self) -> dict[str, float | None]:
+        """The headline numbers, flat, for tables and the median over runs."""
+        return {
+            'matched': float(self.coverage.matched),
+            'coverage': self.coverage.fraction,
+            'longest_gap_s': self.coverage.longest_gap_s,
+            'ok_fraction': self.ok_fraction,
+            'rmse_x': self.x.rmse,
+            'rmse_y': self.y.rmse,
+            'rmse_z': self.z.rmse,
+            'rmse': self.translation.rmse,
+            'mean': self.translation.mean,
+            'median': self.translation.median,
+            'max': self.translation.max,
+            'rot_rmse_deg': self.rotation_deg.rmse,
+            'rpe_rmse': None if self.rpe is None else self.rpe.rmse,
+            'scale': self.alignment.scale,
+        }
+
+
+@dataclass(frozen=True)
+class Spread:
+    """One number over the runs of a session."""
+
+    median: float
+    min: float
+    max: float
+    n: int
+
+
+@dataclass(frozen=True)
+class SessionAte:
+    """``ate`` over every run of a ``run-slam`` session.
+
+    Attributes:
+        session: The session directory.
+        runs: The runs that could be evaluated, in run order.
+        failed: (run directory, why) for the runs that could not.
+        summary: Median, min and max over ``runs`` of each ``AteResult.summary`` number.
+
+    """
+
+    session: Path
+    runs: list[AteResult]
+    failed: list[tuple[Path, str]]
+    summary: dict[str, Spread]
+
+
+# --- reading ----------------------------------------------------------------------------
+
+
+def read_tum(path: Path, *, stamp_scale: float = 1.0, name: str | None = None) -> Trajectory:
+    """Read a TUM trajectory file strictly.
+
+    Args:
+        path: ``timestamp tx ty tz qx qy qz qw`` lines; ``#`` comments, blank lines, commas
+            and tabs allowed (as the TUM tools).
+        stamp_scale: Multiply the stamps by this (1e-9 for nanoseconds).
+        name: Its name in tables (default: the file name, or the run directory's name
+            for ``CameraTrajectory.txt``).
+
+    Raises:
+        InputError: Unreadable or empty file, a line without eight numbers, NaN or
+            infinite values, zero quaternions, stamps that do not increase, or stamps
+            that look like nanoseconds; the message names the file (and line).
+
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        msg = f'{path}: cannot read the trajectory ({err})'
+        raise InputError(msg) from None
+    numbers: list[int] = []
+    rows: list[list[str]] = []
+    commas = ',' in text  # str.split is several times faster than the regular expression
+    for number, line in enumerate(text.splitlines(), start=1):
+        stripped = line.strip()
+        if not stripped or stripped.startswith('#'):
+            continue
+        fields = [f for f in _SPLIT.split(stripped) if f] if commas else stripped.split()
+        if len(fields) != 8:
+            msg = (
+                f'{path}:{number}: expected 8 columns (timestamp tx ty tz qx qy qz qw), '
+                f'got {len(fields)}'
+            )
+            raise InputError(msg)
+        numbers.append(number)
+        rows.append(fields)
+    if not rows:
+        msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
+        raise InputError(msg)
+    try:
+        values = np.array(rows, dtype=np.float64)
+    except ValueError:
+        bad = next(i for i, r in enumerate(rows) if not _all_floats(r))
+        msg = f'{path}:{numbers[bad]}: not a number in {" ".join(rows[bad])!r}'
+        raise InputError(msg) from None
+    finite = np.isfinite(values).all(axis=1)
+    if not finite.all():
+        msg = f'{path}:{numbers[int(np.argmin(finite))]}: NaN or infinite value'
+        raise InputError(msg)
+    norms = np.linalg.norm(values[:, 4:], axis=1)
+    if (norms < 1e-6).any():
+        msg = f'{path}:{numbers[int(np.argmax(norms < 1e-6))]}: zero quaternion'
+        raise InputError(msg)
+    stamps = values[:, 0] * float(stamp_scale)
+    if np.abs(stamps).max() > _NS_STAMP:
+        msg = f'{path}: stamps look like nanoseconds; pass --stamp-scale 1e-9'
+        raise InputError(msg)
+    if len(stamps) > 1 and (step := np.diff(stamps) <= 0).any():
+        i = int(np.argmax(step)) + 1
+        msg = (
+            f'{path}:{numbers[i]}: stamps must increase, but {rows[i][0]} follows {rows[i - 1][0]}'
+        )
+        raise InputError(msg)
+    if name is None:
+        name = (
+            path.parent.name if path.name == CAMERA_TRAJECTORY and path.parent.name else path.stem
+        )
+    return Trajectory(
+        stamps_s=stamps,
+        xyz=values[:, 1:4].copy(),
+        quat_xyzw=values[:, 4:] / norms[:, None],
+        name=name,
+        path=path,
+    )
+
+
+def _all_floats(fields: list[str]) -> bool:
+    try:
+        [float(f) for f in fields]
+    except ValueError:
+        return False
+    return True
+
+
+def resolve_groundtruth(path: Path) -> Path:
+    """A ground-truth file, or a sequence directory's ``groundtruth.txt``."""
+    path = Path(path)
+    if path.is_dir():
+        gt = path / 'groundtruth.txt'
+        if not gt.is_file():
+            msg = f'{path}: a directory without groundtruth.txt; pass the ground-truth file'
+            raise InputError(msg)
+        return gt
+    if not path.is_file():
+        msg = f'{path}: no such ground-truth file'
+        raise InputError(msg)
+    return path
+
+
+def run_directories(session: Path) -> list[Path]:
+    """The ``run_NN`` directories of a session (or of ``runs/<sequence>``'s latest)."""
+    session = Path(session)
+    runs = sorted(p for p in session.iterdir() if p.is_dir() and _RUN_DIR.fullmatch(p.name))
+    if not runs and (session / 'latest').exists():
+        latest = session / 'latest'
+        target = latest if latest.is_dir() else session / latest.read_text().strip()
+        return run_directories(target)
+    return runs
+
+
+def is_session(path: Path) -> bool:
+    """Whether ``path`` is a ``run-slam`` session (a directory of ``run_NN`` directories)."""
+    return Path(path).is_dir() and bool(run_directories(path))
+
+
+def resolve_estimate(path: Path) -> tuple[Path, Path | None]:
+    """An estimate's trajectory file and the ``tracking.csv`` beside it (if any).
+
+    Raises:
+        InputError: A missing path, or a directory without ``CameraTrajectory.txt``.
+
+    """
+    path = Path(path)
+    if path.is_dir():
+        traj = path / CAMERA_TRAJECTORY
+        if not traj.is_file():
+            msg = (
+                f'{path}: no {CAMERA_TRAJECTORY} here; pass a TUM trajectory file, a run '
+                'directory (run_NN) or a session directory'
+            )
+            raise InputError(msg)
+        path = traj
+    elif not path.is_file():
+        msg = f'{path}: no such estimate file'
+        raise InputError(msg)
+    tracking = path.parent / TRACKING_CSV
+    return path, tracking if tracking.is_file() else None
+
+
+def read_ok_fraction(path: Path) -> float:
+    """Share of frames in a ``tracking.csv`` with state OK and tracked points (0..1).
+
+    Raises:
+        InputError: Unreadable file, missing columns, or no frames.
+
+    """
+    try:
+        with Path(path).open(newline='') as f:
+            rows = list(csv.DictReader(f))
+        good = [r['state'] == 'OK' and int(r['tracked_points']) > 0 for r in rows]
+    except (OSError, KeyError, ValueError, TypeError) as err:
+        msg = f'{path}: not a tracking.csv with columns stamp,state,tracked_points ({err!r})'
+        raise InputError(msg) from None
+    if not good:
+        msg = f'{path}: no frames'
+        raise InputError(msg)
+    return float(sum(good)) / len(good)
+
+
+# --- measuring --------------------------------------------------------------------------
+
+
+def _as_trajectory(value: Trajectory | Path | str, what: str, stamp_scale: float) -> Trajectory:
+    if isinstance(value, Trajectory):
+        return value
+    path = Path(value)
+    if what == 'ground truth':
+        return read_tum(resolve_groundtruth(path), stamp_scale=stamp_scale)
+    file, _ = resolve_estimate(path)
+    name = path.name if path.is_dir() else None
+    return read_tum(file, stamp_scale=stamp_scale, name=name)
+
+
+def _stats(err: Array) -> Stats:
+    # The same formulas as evo's PE.get_statistic.
+    return Stats(
+        rmse=float(np.sqrt(np.mean(np.power(err, 2)))),
+        mean=float(np.mean(err)),
+        median=float(np.median(err)),
+        std=float(np.std(err)),
+        min=float(np.min(err)),
+        max=float(np.max(err)),
+    )
+
+
+def _axis(err: Array) -> AxisStats:
+    return AxisStats(
+        mean_abs=float(np.mean(np.abs(err))),
+        rmse=float(np.sqrt(np.mean(np.power(err, 2)))),
+        max_abs=float(np.max(np.abs(err))),
+    )
+
+
+def coverage(groundtruth_stamps_s: Array, matched_stamps_s: Array, estimate_poses: int) -> Coverage:
+    """The share of the ground truth's span covered by matched poses; see ``Coverage``."""
+    gt = np.asarray(groundtruth_stamps_s, dtype=np.float64)
+    t = np.sort(np.asarray(matched_stamps_s, dtype=np.float64))
+    span = float(gt[-1] - gt[0]) if len(gt) > 1 else 0.0
+    if len(t) == 0:
+        return Coverage(0.0, span, 0, estimate_poses, span)
+    steps = np.diff(t)
+    if span <= 0.0:
+        return Coverage(1.0, 0.0, len(t), estimate_poses, span)
+    covered = 0.0
+    if len(steps):
+        limit = GAP_PERIODS * float(np.median(steps))
+        covered = float(steps[steps <= limit].sum())
+    gaps = [float(t[0] - gt[0]), float(gt[-1] - t[-1])]
+    if len(steps):
+        gaps.append(float(steps.max()))
+    return Coverage(
+        fraction=min(covered / span, 1.0),
+        longest_gap_s=max(*gaps, 0.0),
+        matched=len(t),
+        estimate_poses=estimate_poses,
+        groundtruth_span_s=span,
+    )
+
+
+def _check_alignable(est_xyz: Array, align: Align, n: int, label: str) -> None:
+    need = _MIN_POSES[align]
+    if n < need:
+        msg = (
+            f'{label}: {n} matched pose(s), {align} alignment needs at least {need}; check '
+            '--max-dt, --t-offset and that both files share a clock'
+        )
+        raise InputError(msg)
+    if align == 'sim3':
+        pts = est_xyz[:n] - est_xyz[:n].mean(axis=0)
+        sv = np.linalg.svd(pts, compute_uv=False)
+        if sv[0] < 1e-9:
+            msg = f'{label}: every pose is at the same place; sim3 alignment (scale) is undefined'
+            raise InputError(msg)
+        if sv[1] < 1e-9 * sv[0]:
+            msg = (
+                f'{label}: the poses used for sim3 alignment are collinear; its rotation is '
+                'undefined (use --align se3 or origin, or more poses with --n-align)'
+            )
+            raise InputError(msg)
+
+
+def _associate(
+    gt: Trajectory, est: Trajectory, max_dt: float, t_offset: float
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Matched (ground truth, estimate) indices, exactly as evo's associate_trajectories."""
+    # evo starts from the shorter trajectory so that none of its poses is lost.
+    if len(est) > len(gt):
+        ids_gt, ids_est = sync.matching_time_indices(gt.stamps_s, est.stamps_s, max_dt, t_offset)
+    else:
+        ids_est, ids_gt = sync.matching_time_indices(est.stamps_s, gt.stamps_s, max_dt, -t_offset)
+    return np.asarray(ids_gt, dtype=np.intp), np.asarray(ids_est, dtype=np.intp)
+
+
+def _rpe_pairs(xyz: Array, stamps_s: Array, delta: float, unit: DeltaUnit) -> npt.NDArray[np.intp]:
+    """Consecutive (i, j) pairs delta apart, as evo's RPE (all_pairs=False) chooses them.
+
+    Metres: path length of the (aligned) estimate, as evo; seconds: the same rule on
+    stamps; frames: every delta-th pose.
+    """
+    if len(xyz) < 2:
+        return np.empty((0, 2), dtype=np.intp)
+    if unit == 'f':
+        ids = np.arange(0, len(xyz), max(int(delta), 1), dtype=np.intp)
+    else:
+        steps = np.linalg.norm(np.diff(xyz, axis=0), axis=1) if unit == 'm' else np.diff(stamps_s)
+        picked = [0]
+        run = 0.0
+        for i, step in enumerate(steps.tolist(), start=1):
+            run += step
+            if run >= delta:
+                picked.append(i)
+                run = 0.0
+        ids = np.asarray(picked, dtype=np.intp)
+    return np.stack([ids[:-1], ids[1:]], axis=1)
+
+
+def _rpe(
+    gt_xyz: Array, gt_rot: Rotation, est_xyz: Array, est_rot: Rotation, pairs: npt.NDArray[np.intp]
+) -> Stats:
+    # evo: E = inv(inv(Q_i) Q_j) inv(P_i) P_j; |t(E)| = |R_Pi^T (p_j - p_i) - R_Qi^T (q_j - q_i)|.
+    i, j = pairs[:, 0], pairs[:, 1]
+    rel_est = est_rot[i].inv().apply(est_xyz[j] - est_xyz[i])
+    rel_gt = gt_rot[i].inv().apply(gt_xyz[j] - gt_xyz[i])
+    return _stats(np.linalg.norm(rel_est - rel_gt, axis=1))
+
+
+def ate(
+    *,
+    groundtruth: Trajectory | Path | str,
+    estimate: Trajectory | Path | str,
+    max_dt: float = 0.02,
+    t_offset: float = 0.0,
+    align: Align = 'se3',
+    n_align: int | None = None,
+    tracking_csv: Path | None = None,
+    delta: float = 1.0,
+    delta_unit: DeltaUnit = 'm',
+    stamp_scale: float = 1.0,
+    label: str | None = None,
+) -> AteResult:
+    """Absolute trajectory error of one estimate; see the module docstring.
+
+    Args:
+        groundtruth: A ``Trajectory``, a TUM file or a sequence directory.
+        estimate: A ``Trajectory``, a TUM file or a run directory (its
+            ``CameraTrajectory.txt``; the ``tracking.csv`` beside it is read too).
+        max_dt: Largest stamp difference of a matched pair (seconds).
+        t_offset: Added to the estimate's stamps before matching (seconds).
+        align: ``se3`` (Umeyama, no scale), ``sim3`` (with scale: monocular),
+            ``origin`` (first poses made equal) or ``none``.
+        n_align: Align on the first ``n_align`` matched poses only (default: all).
+        tracking_csv: The per-frame log to take the OK share from (default: beside the
+            estimate file).
+        delta: RPE pair distance, in ``delta_unit`` ('m', 's', 'f' = frames).
+        stamp_scale: Multiply file stamps by this (1e-9 for nanoseconds).
+        label: Name in tables (default: the run directory's or file's name).
+
+    Raises:
+        InputError: Unreadable or malformed files, bad options, no stamps in common,
+            too few matched poses for the alignment, or a degenerate estimate for sim3.
+
+    """
+    if align not in ALIGNMENTS:
+        msg = f'unknown alignment {align!r}; choose one of {", ".join(ALIGNMENTS)}'
+        raise InputError(msg)
+    if delta_unit not in ('m', 's', 'f'):
+        msg = f"unknown RPE delta unit {delta_unit!r}; choose 'm', 's' or 'f' (frames)"
+        raise InputError(msg)
+    if not (np.isfinite(max_dt) and max_dt > 0 and np.isfinite(t_offset)):
+        msg = f'--max-dt must be positive and --t-offset finite, got {max_dt} and {t_offset}'
+        raise InputError(msg)
+    if not (np.isfinite(delta) and delta > 0):
+        msg = f'--delta must be positive, got {delta}'
+        raise InputError(msg)
+    if n_align is not None and n_align < 1:
+        msg = f'--n-align must be 1 or more, got {n_align}'
+        raise InputError(msg)
+    if tracking_csv is None and not isinstance(estimate, Trajectory):
+        _, tracking_csv = resolve_estimate(Path(estimate))
+    gt = _as_trajectory(groundtruth, 'ground truth', stamp_scale)
+    est = _as_trajectory(estimate, 'estimate', stamp_scale)
+    name = label or est.name or 'estimate'
+    where = str(est.path) if est.path else name
+
+    gt_ids, est_ids = _associate(gt, est, max_dt, t_offset)
+    if not len(gt_ids):
+        msg = (
+            f'{where}: no pose within {max_dt} s of a ground-truth pose (estimate '
+            f'{est.stamps_s[0]:.3f}..{est.stamps_s[-1]:.3f} s, ground truth '
+            f'{gt.stamps_s[0]:.3f}..{gt.stamps_s[-1]:.3f} s, offset {t_offset} s); do they '
+            'share a clock? see --t-offset, --stamp-scale'
+        )
+        raise InputError(msg)
+    matched = len(gt_ids)
+    if n_align is not None and n_align > matched:
+        msg = f'{where}: --n-align {n_align} but only {matched} poses matched'
+        raise InputError(msg)
+    n = matched if n_align is None else n_align
+    gt_xyz, gt_rot = gt.xyz[gt_ids], Rotation.from_quat(gt.quat_xyzw[gt_ids])
+    est_xyz, est_rot = est.xyz[est_ids], Rotation.from_quat(est.quat_xyzw[est_ids])
+    _check_alignable(est_xyz, align, n, where)
+
+    # The similarity evo's PosePath3D.align / align_origin would apply, applied to arrays:
+    # evo transforms 4x4 matrices one by one, which takes most of a minute on 100k poses.
+    rotation, translation, scale = np.eye(3), np.zeros(3), 1.0
+    if align in ('se3', 'sim3'):
+        try:
+            rotation, translation, scale = geometry.umeyama_alignment(
+                est_xyz[:n].T, gt_xyz[:n].T, align == 'sim3'
+            )
+        except geometry.GeometryException as err:
+            msg = f'{where}: {align} alignment failed ({err}); the estimate may be degenerate'
+            raise InputError(msg) from None
+    elif align == 'origin':
+        to_origin = gt_rot[0] * est_rot[0].inv()
+        rotation = to_origin.as_matrix()
+        translation = gt_xyz[0] - rotation @ est_xyz[0]
+    rotation = np.asarray(rotation, dtype=np.float64)
+    translation = np.asarray(translation, dtype=np.float64).reshape(3)
+    aligned_xyz = (float(scale) * est_xyz) @ rotation.T + translation
+    aligned_rot = Rotation.from_matrix(rotation) * est_rot
+
+    diff = aligned_xyz - gt_xyz  # evo APE translation_part's E
+    e = np.linalg.norm(diff, axis=1)
+    # evo APE rotation_angle_deg: the angle of inv(Q) @ P.
+    rot_err = np.degrees((gt_rot.inv() * aligned_rot).magnitude())
+    rpe_pairs = _rpe_pairs(aligned_xyz, gt.stamps_s[gt_ids], delta, delta_unit)
+    rpe = _rpe(gt_xyz, gt_rot, aligned_xyz, aligned_rot, rpe_pairs) if len(rpe_pairs) else None
+    ok = read_ok_fraction(tracking_csv) if tracking_csv is not None else None
+    return AteResult(
+        label=name,
+        estimate=est.path,
+        x=_axis(diff[:, 0]),
+        y=_axis(diff[:, 1]),
+        z=_axis(diff[:, 2]),
+        translation=_stats(e),
+        rotation_deg=_stats(rot_err),
+        rpe=rpe,
+        rpe_delta=(delta, delta_unit),
+        coverage=coverage(gt.stamps_s, gt.stamps_s[gt_ids], len(est)),
+        ok_fraction=ok,
+        alignment=Alignment(
+            method=align,
+            rotation=rotation,
+            translation=translation,
+            scale=float(scale),
+            poses_used=n,
+        ),
+        errors=PoseErrors(
+            stamps_s=gt.stamps_s[gt_ids],
+            gt_xyz=gt_xyz,
+            est_xyz=aligned_xyz,
+            ex=diff[:, 0].copy(),
+            ey=diff[:, 1].copy(),
+            ez=diff[:, 2].copy(),
+            e=e,
+        ),
+    )
+
+
+def summarise(results: list[AteResult]) -> dict[str, Spread]:
+    """Median, min and max of each headline number over several results."""
+    out: dict[str, Spread] = {}
+    if not results:
+        return out
+    for key in results[0].summary():
+        values = [v for r in results if (v := r.summary()[key]) is not None]
+        if values:
+            arr = np.asarray(values, dtype=np.float64)
+            out[key] = Spread(float(np.median(arr)), float(arr.min()), float(arr.max()), len(arr))
+    return out
+
+
+def ate_session(
+    *,
+    groundtruth: Trajectory | Path | str,
+    session: Path,
+    max_dt: float = 0.02,
+    t_offset: float = 0.0,
+    align: Align = 'se3',
+    n_align: int | None = None,
+    delta: float = 1.0,
+    delta_unit: DeltaUnit = 'm',
+    stamp_scale: float = 1.0,
+) -> SessionAte:
+    """``ate`` for every ``run_NN`` of a ``run-slam`` session, with median and spread.
+
+    A run without a usable trajectory is listed in ``failed`` (ORB-SLAM3 fails now and
+    then; that is part of the result), not raised.
+
+    Raises:
+        InputError: Not a session, a bad ground truth, or no run could be evaluated.
+
+    """
+    session = Path(session)
+    runs = run_directories(session) if session.is_dir() else []
+    if not runs:
+        msg = f'{session}: no run_NN directories; pass a run-slam session directory'
+        raise InputError(msg)
+    gt = _as_trajectory(groundtruth, 'ground truth', stamp_scale)
+    done: list[AteResult] = []
+    failed: list[tuple[Path, str]] = []
+    for run_dir in runs:
+        try:
+            done.append(
+                ate(
+                    groundtruth=gt,
+                    estimate=run_dir,
+                    max_dt=max_dt,
+                    t_offset=t_offset,
+                    align=align,
+                    n_align=n_align,
+                    delta=delta,
+                    delta_unit=delta_unit,
+                    stamp_scale=stamp_scale,
+                )
+            )
+        except InputError as err:
+            failed.append((run_dir, str(err)))
+    if not done:
+        msg = f'{session}: no run could be evaluated; first: {failed[0][1]}'
+        raise InputError(msg)
+    return SessionAte(session=session, runs=done, failed=failed, summary=summarise(done))
