@@ -88,7 +88,8 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         'delta': (int, float),
         'delta_unit': (str,),
     },
-    'regress': {},  # metric name -> {max|min|tolerance|relative}, checked in regress.py
+    'regress': {},  # metric -> { better, tolerance, relative }, checked in regress.py
+    'suite': {'pipelines': (list,)},  # a file that stands for the pipeline files it lists
 }
 _PATH_KEYS = {
     ('input', 'bag'),
@@ -151,8 +152,10 @@ def load_pipeline(path: Path, overrides: list[str] | None = None) -> Pipeline:
         if not isinstance(value, dict):
             msg = f'{path}:{_line_of(text, top)}: {top!r} must be a table like [{top}]'
             raise InputError(msg)
-        nested = {f'{top}.{k}': v for k, v in value.items() if isinstance(v, dict)}
-        flat = {k: v for k, v in value.items() if not isinstance(v, dict)}
+        # [regress] holds one inline table per metric, not sub-tables.
+        split = top != 'regress'
+        nested = {f'{top}.{k}': v for k, v in value.items() if split and isinstance(v, dict)}
+        flat = {k: v for k, v in value.items() if not (split and isinstance(v, dict))}
         for name, keys in ((top, flat), *nested.items()):
             if name not in SCHEMA:
                 known = ', '.join(f'[{t}]' for t in SCHEMA)
@@ -165,6 +168,8 @@ def load_pipeline(path: Path, overrides: list[str] | None = None) -> Pipeline:
     for table, key in _PATH_KEYS:
         if key in tables.get(table, {}):
             tables[table][key] = str((path.parent / tables[table][key]).resolve())
+    if 'suite' in tables:
+        return Pipeline(path=path, name=path.stem, tables=tables)
     if 'bag' not in tables.get('input', {}) and 'input.simulate' not in tables:
         msg = f'{path}: [input] needs bag = "FILE" or an [input.simulate] table'
         raise InputError(msg)

@@ -9,7 +9,17 @@ import sys
 from typing import TYPE_CHECKING
 
 from thermbench import __version__
-from thermbench.cli import ate, convert, depth_eval, inspect, run, run_slam, simulate, vocab
+from thermbench.cli import (
+    ate,
+    convert,
+    depth_eval,
+    inspect,
+    regress,
+    run,
+    run_slam,
+    simulate,
+    vocab,
+)
 from thermbench.errors import ThermbenchError
 
 if TYPE_CHECKING:
@@ -17,7 +27,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
-COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, run)
+COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, run, regress)
 
 
 class _Parser(argparse.ArgumentParser):

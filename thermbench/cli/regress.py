@@ -1,0 +1,62 @@
+"""``thermbench regress PIPELINE... --baseline FILE``: fail when a metric gets worse."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from thermbench.regress import junit_xml, regress, summary_markdown
+
+
+def register(sub: Any) -> None:
+    """Add the ``regress`` subcommand."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'regress', help='run pipelines and fail when a metric regressed against a baseline'
+    )
+    p.add_argument('pipelines', metavar='PIPELINE', type=Path, nargs='+')
+    p.add_argument('--baseline', type=Path, required=True, metavar='FILE')
+    p.add_argument(
+        '--update-baseline',
+        action='store_true',
+        help='record the results as the new baseline (after a deliberate change)',
+    )
+    p.add_argument('--junit', type=Path, metavar='FILE', help='write JUnit XML')
+    p.add_argument('--summary', type=Path, metavar='FILE', help='write a Markdown summary')
+    p.add_argument(
+        '--set',
+        dest='overrides',
+        action='append',
+        default=[],
+        metavar='TABLE.KEY=VALUE',
+        help='override a value in every pipeline',
+    )
+    p.add_argument('--out', type=Path, default=Path('out/regress'), metavar='DIR')
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run, print the table, write the reports; 1 when anything regressed."""
+    report = regress(
+        args.pipelines,
+        baseline=args.baseline,
+        overrides=args.overrides,
+        out_root=args.out,
+        update=args.update_baseline,
+    )
+    for c in report.checks:
+        if args.update_baseline:
+            print(f'RECORD {c.pipeline:24s} {c.metric} {c.value}')
+        else:
+            print(f'{"PASS" if c.passed else "FAIL"}  {c.pipeline:24s} {c.message}')
+    for name, error in report.errors.items():
+        print(f'ERROR {name:24s} {error}')
+    for path, text in ((args.junit, junit_xml(report)), (args.summary, summary_markdown(report))):
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+    if args.update_baseline:
+        print(f'baseline written: {args.baseline}')
+        return 0
+    print('passed' if report.passed else 'REGRESSED')
+    return 0 if report.passed else 1
