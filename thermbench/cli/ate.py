@@ -80,15 +80,7 @@ def run(args: argparse.Namespace) -> int:
         msg = f'{", ".join(existing)} exist(s); pass --force to replace'
         raise InputError(msg)
     gt = read_tum(resolve_groundtruth(args.groundtruth), stamp_scale=args.stamp_scale)
-    options: dict[str, Any] = {
-        'max_dt': args.max_dt,
-        't_offset': args.t_offset,
-        'align': args.align,
-        'n_align': args.n_align,
-        'delta': args.delta,
-        'delta_unit': args.delta_unit,
-        'stamp_scale': args.stamp_scale,
-    }
+    options = _options(args)
     rows: list[AteResult] = []
     sessions: list[tuple[str, SessionAte]] = []
     for i, est in enumerate(args.estimates):
@@ -214,15 +206,7 @@ def _json(
 ) -> dict[str, Any]:
     return {
         'groundtruth': str(args.groundtruth),
-        'options': {
-            'max_dt': args.max_dt,
-            't_offset': args.t_offset,
-            'align': args.align,
-            'n_align': args.n_align,
-            'delta': args.delta,
-            'delta_unit': args.delta_unit,
-            'stamp_scale': args.stamp_scale,
-        },
+        'options': _options(args),
         'estimates': [_result_json(r) for r in rows],
         'sessions': [
             {
@@ -257,3 +241,16 @@ def _write_atomic(path: Path, text: str) -> None:
         tmp.unlink(missing_ok=True)
         msg = f'{path}: cannot write ({err.strerror or err})'
         raise ThermbenchError(msg) from None
+
+
+def _options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``ate`` keyword arguments the flags set (also written into ``--json``)."""
+    return {
+        'max_dt': args.max_dt,
+        't_offset': args.t_offset,
+        'align': args.align,
+        'n_align': args.n_align,
+        'delta': args.delta,
+        'delta_unit': args.delta_unit,
+        'stamp_scale': args.stamp_scale,
+    }
