@@ -27,7 +27,6 @@ import numpy as np
 from thermbench import __version__
 from thermbench.depth.register import register_depth
 from thermbench.errors import InputError
-from thermbench.geometry import matrix_to_pose
 from thermbench.io.bags import Bag, open_bag
 from thermbench.io.calibration import read_extrinsics, read_intrinsics
 from thermbench.io.messages import (
@@ -509,20 +508,9 @@ def _write_groundtruth(
             else f'ground-truth topic {choice.gt} is empty'
         )
         raise InputError(msg)
-    lines = [
-        '# ground truth trajectory',
-        f'# thermal optical frame, from {choice.gt}',
-        '# timestamp tx ty tz qx qy qz qw',
-    ]
-    count = 0
-    for t, pose in zip(
-        gt.stamps_s[keep], [p for p, k in zip(gt.poses, keep, strict=True) if k], strict=True
-    ):
-        tr, q = matrix_to_pose(pose)
-        lines.append(f'{t:.6f} ' + ' '.join(f'{v:.9f}' for v in (*tr, *q)))
-        count += 1
-    seq.write_text('groundtruth.txt', '\n'.join(lines) + '\n')
-    return count
+    poses = [p for p, k in zip(gt.poses, keep, strict=True) if k]
+    seq.write_trajectory('groundtruth.txt', gt.stamps_s[keep], poses)
+    return len(poses)
 
 
 def _frame_rate(stamps: list[float]) -> float:

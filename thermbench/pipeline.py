@@ -225,16 +225,17 @@ class PipelineResult:
 
 
 def _hash(*parts: object) -> str:
+    """SHA-256 of values (as JSON) and of files or folders (their contents, streamed)."""
     h = hashlib.sha256()
     for part in parts:
         if isinstance(part, Path):
-            if part.is_dir():
-                for f in sorted(part.rglob('*')):
-                    if f.is_file():
-                        h.update(f.name.encode())
-                        h.update(f.read_bytes())
-            else:
-                h.update(part.read_bytes())
+            files = sorted(f for f in part.rglob('*') if f.is_file()) if part.is_dir() else [part]
+            for f in files:
+                h.update(f.name.encode())
+                with f.open('rb') as stream:
+                    # Chunked: a recorded bag can be many gigabytes.
+                    while chunk := stream.read(1 << 20):
+                        h.update(chunk)
         else:
             h.update(json.dumps(part, sort_keys=True, default=str).encode())
     return h.hexdigest()

@@ -27,7 +27,7 @@ from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.pipeline import load_pipeline, run_pipeline
+from thermbench.pipeline import Pipeline, load_pipeline, run_pipeline
 
 
 @dataclass(frozen=True)
@@ -83,8 +83,9 @@ def expand(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _rules(path: Path) -> dict[str, dict[str, Any]]:
-    rules = load_pipeline(path).table('regress')
+def _rules(pipe: Pipeline) -> dict[str, dict[str, Any]]:
+    path = pipe.path
+    rules = pipe.table('regress')
     for metric, rule in rules.items():
         if not isinstance(rule, dict) or rule.get('better') not in ('lower', 'higher'):
             msg = (
@@ -153,8 +154,7 @@ def regress(
         InputError: Bad pipelines, a baseline that is not one, or one from other pipelines.
 
     """
-    files = expand(paths)
-    names = {load_pipeline(p).name: p for p in files}
+    pipes = {pipe.name: pipe for pipe in (load_pipeline(p) for p in expand(paths))}
     stored: dict[str, Any] = {}
     if baseline.is_file():
         try:
@@ -165,7 +165,7 @@ def regress(
         if not isinstance(stored.get('pipelines'), dict):
             msg = f'baseline {baseline} has no "pipelines" table; is it a thermbench baseline?'
             raise InputError(msg)
-        foreign = [n for n in names if n not in stored['pipelines']]
+        foreign = [n for n in pipes if n not in stored['pipelines']]
         if foreign and not update:
             msg = (
                 f'baseline {baseline} holds no results for {", ".join(foreign)} (it has '
@@ -177,10 +177,10 @@ def regress(
         msg = f'baseline {baseline} does not exist; create it with --update-baseline'
         raise InputError(msg)
     report = RegressReport()
-    for name, path in names.items():
-        rules = _rules(path)
+    for name, pipe in pipes.items():
+        rules = _rules(pipe)
         try:
-            result = run_pipeline(path, overrides=overrides, out_root=out_root)
+            result = run_pipeline(pipe.path, overrides=overrides, out_root=out_root)
         except ThermbenchError as err:
             report.errors[name] = str(err)
             continue
@@ -198,7 +198,7 @@ def regress(
             raise ThermbenchError(msg)
         pipelines = dict(stored.get('pipelines', {}))
         for name, metrics in report.metrics.items():
-            pipelines[name] = {'file': str(names[name]), 'metrics': metrics}
+            pipelines[name] = {'file': str(pipes[name].path), 'metrics': metrics}
         tmp = baseline.with_name(f'.{baseline.name}.tmp')
         baseline.parent.mkdir(parents=True, exist_ok=True)
         tmp.write_text(

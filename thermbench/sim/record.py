@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from thermbench.errors import InputError
-from thermbench.geometry import invert
 from thermbench.io.bagwrite import BagFormat, BagWriter, Transform
 from thermbench.progress import progress
 from thermbench.sim.scenarios import SCENARIOS, Scenario
@@ -317,6 +316,5 @@ __all__ = [
     'SimSummary',
     'build_scenario',
     'camera_pose',
-    'invert',
     'simulate',
 ]

@@ -180,8 +180,11 @@ def resolve_vocabulary(vocabulary: Path | None) -> Path:
     return path
 
 
-def read_tracking(run_dir: Path) -> Tracking | None:
-    """Counts from a run's ``tracking.csv`` (None where the backend wrote none)."""
+def tally_tracking(run_dir: Path) -> Tracking | None:
+    """Counts from a run's ``tracking.csv``, which gains its keyframe column here.
+
+    None where the backend wrote no per-frame log (a binary cannot).
+    """
     path = run_dir / 'tracking.csv'
     if not path.is_file():
         return None
@@ -339,7 +342,7 @@ def run_slam(
         except ThermbenchError as err:
             report.error = str(err).replace(str(partial), str(final))
         report.wall_s = time.perf_counter() - started
-        report.tracking = read_tracking(run_dir)
+        report.tracking = tally_tracking(run_dir)
         (run_dir / 'run.json').write_text(
             json.dumps(
                 {
