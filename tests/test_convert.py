@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from bagread import read_bag
 
 from thermbench.cli.main import main
 from thermbench.convert import ConvertOptions, convert_bag
@@ -130,8 +131,12 @@ def _read_tum(path: Path) -> tuple[np.ndarray, list[np.ndarray]]:
 def test_converted_depth_reprojects_with_groundtruth_and_thermal_intrinsics(
     sequences: dict[tuple[str, str], Path], scenario: str
 ) -> None:
-    seq = sequences[scenario, 'mcap']
-    cam = json.loads((seq / 'thermbench.json').read_text())['thermal_camera']
+    assert _reprojection_error(sequences[scenario, 'mcap'], ((3, 12), (10, 20), (15, 25))) < 0.03
+
+
+def _reprojection_error(seq: Path, pairs: tuple[tuple[int, int], ...]) -> float:
+    """Median relative depth error of frame i's depth moved into frame j with ground truth."""
+    cam = json.loads((seq / 'thermbench.json').read_text())['image_camera']
     k = np.array([[cam['fx'], 0, cam['cx']], [0, cam['fy'], cam['cy']], [0, 0, 1]])
     gt_t, gt_poses = _read_tum(seq / 'groundtruth.txt')
     assoc = [line.split() for line in (seq / 'associations.txt').read_text().splitlines()]
@@ -140,7 +145,7 @@ def test_converted_depth_reprojects_with_groundtruth_and_thermal_intrinsics(
         return gt_poses[int(np.argmin(np.abs(gt_t - t)))]  # mocap at 120 Hz: within 4 ms
 
     errors = []
-    for i, j in ((3, 12), (10, 20), (15, 25)):
+    for i, j in pairs:
         za = cv2.imread(str(seq / assoc[i][3]), cv2.IMREAD_UNCHANGED) / 5000.0
         zb = cv2.imread(str(seq / assoc[j][3]), cv2.IMREAD_UNCHANGED) / 5000.0
         t_b_a = invert(pose(float(assoc[j][0]))) @ pose(float(assoc[i][0]))
@@ -154,7 +159,53 @@ def test_converted_depth_reprojects_with_groundtruth_and_thermal_intrinsics(
         has = measured > 0
         assert has.sum() > 0.2 * za.size
         errors.append(np.abs(in_b[2, ok][has] - measured[has]) / measured[has])
-    assert float(np.median(np.concatenate(errors))) < 0.03
+    return float(np.median(np.concatenate(errors)))
+
+
+def test_image_rgb_writes_the_colour_camera_with_its_depth_and_groundtruth(
+    bags: dict[tuple[str, str], Path], tmp_path: Path
+) -> None:
+    bag = bags['bright_line', 'ros1']
+    seq = tmp_path / 'rgbd'
+    report = convert_bag(bag, seq, ConvertOptions(image='rgb'))
+    recorded = read_bag(bag)
+    colour = recorded.messages['/camera/color/image_raw']
+    depth = recorded.messages['/camera/aligned_depth_to_color/image_raw']
+    assert report.frames_written == len(colour) == report.thermal_frames
+    assert report.topics['rgb'] == '/camera/color/image_raw' and report.topics['thermal'] is None
+    assoc = [line.split() for line in (seq / 'associations.txt').read_text().splitlines()]
+    # The frames as recorded, in OpenCV's BGR order (ORB-SLAM3 reads them with imread).
+    _, first = colour[0]
+    rgb = first.data.reshape(first.height, first.width, 3)
+    written = cv2.imread(str(seq / assoc[0][1]), cv2.IMREAD_UNCHANGED)
+    assert written.shape == rgb.shape and np.array_equal(written[..., ::-1], rgb)
+    # Depth aligned to colour stays where it was: millimetres * 5 in TUM's factor 5000.
+    _, first_depth = depth[0]
+    mm = first_depth.data.view(np.uint16).reshape(first_depth.height, first_depth.width)
+    png = cv2.imread(str(seq / assoc[0][3]), cv2.IMREAD_UNCHANGED)
+    same = np.isclose(png.astype(float), mm.astype(float) * 5, atol=5)
+    assert same.mean() > 0.99
+    # Ground truth is the colour camera's: depth re-projects with it as well as thermal's does.
+    assert _reprojection_error(seq, ((2, 8), (5, 12), (10, 18))) < 0.03
+    settings = (seq / 'orbslam3.yaml').read_text()
+    assert 'Camera.RGB: 0' in settings
+    assert json.loads((seq / 'thermbench.json').read_text())['image_camera']['width'] == 128
+
+
+def test_image_rgb_refuses_thermal_only_options(
+    bags: dict[tuple[str, str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / 'x'
+    bag = str(bags['bright_line', 'mcap'])
+    _fails(
+        capsys, ['convert', 'bag', bag, str(out), '--image', 'rgb', '--keep-raw'], '--keep-raw', out
+    )
+    _fails(
+        capsys,
+        ['convert', 'bag', bag, str(out), '--image', 'rgb', '--rgb-topic', '/thermal/image_raw'],
+        '/thermal/image_raw',
+        out,
+    )
 
 
 # -- the real Boson frames -----------------------------------------------------------------

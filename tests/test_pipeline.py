@@ -104,3 +104,38 @@ def test_a_failing_stage_is_named_and_earlier_stages_are_kept(
     err = capsys.readouterr().err
     assert 'Camera.width' in err and len(err.strip().splitlines()) == 1
     assert (tmp_path / 'out' / 'broken' / 'sequence' / 'stage.json').is_file()
+
+
+def test_compare_bright_suite_reports_rgbd_and_thermal_side_by_side(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ['run', str(ROOT / 'pipelines' / 'compare_bright.toml'), '--out', str(tmp_path)]
+    assert main([*argv, '--set', 'slam.runs=1']) == 0
+    printed = capsys.readouterr().out
+    assert 'bright_rgbd:' in printed and 'bright_thermal:' in printed
+    report = json.loads((tmp_path / 'compare_bright' / 'report.json').read_text())
+    rgbd, thermal = report['pipelines']['bright_rgbd'], report['pipelines']['bright_thermal']
+    for metrics in (rgbd, thermal):
+        assert metrics['ok_fraction_median'] > 0.9
+        assert metrics['rmse_median'] < 0.3
+    # Each side ran on its own camera: the sequences differ in size and rate.
+    cams = {
+        name: json.loads((tmp_path / name / 'sequence' / 'thermbench.json').read_text())
+        for name in ('bright_rgbd', 'bright_thermal')
+    }
+    assert cams['bright_rgbd']['image_camera']['width'] == 128
+    assert cams['bright_thermal']['image_camera']['width'] == 160
+    md = (tmp_path / 'compare_bright' / 'report.md').read_text()
+    assert '| metric (median over runs) | bright_rgbd | bright_thermal |' in md
+    assert f'| Euclidean RMSE | {rgbd["rmse_median"]:.4f} | {thermal["rmse_median"]:.4f} |' in md
+    for fig in report['figures']:
+        assert (tmp_path / 'compare_bright' / fig).stat().st_size > 10_000
+
+
+def test_a_suite_with_a_missing_member_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    suite = _write(tmp_path, '[suite]\npipelines = ["nothere.toml"]\n')
+    assert main(['run', str(suite), '--out', str(tmp_path / 'out')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and 'nothere.toml does not exist' in err

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 from thermbench.cli.main import main
-from thermbench.regress import Check, RegressReport, _check, expand, junit_xml, summary_markdown
+from thermbench.pipeline import expand
+from thermbench.regress import Check, RegressReport, _check, junit_xml, summary_markdown
 
 pytest.importorskip('pyorbslam3', reason='the orbslam3 extra is part of the test install')
 

@@ -37,6 +37,7 @@ from thermbench.io.messages import (
     image_encoding,
     pose_message_to_matrix,
     stamp_ns,
+    to_rgb,
 )
 from thermbench.io.topics import TopicChoice, choose_topics
 from thermbench.io.tum import SequenceWriter
@@ -57,6 +58,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 DepthSource = Literal['sensor', 'none']
+ImageSource = Literal['thermal', 'rgb']
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,11 @@ class ConvertOptions:
     """How to convert a bag (every field has the CLI flag of the same name).
 
     Attributes:
+        image: The stream ORB-SLAM3 sees: ``thermal`` (refined to 8 bit) or ``rgb`` (the
+            colour camera as recorded, for the RGB-D baseline the thermal run is compared
+            with; depth, ground truth and settings then follow the colour camera).
         thermal_topic: Thermal image topic; None picks it automatically.
+        rgb_topic: Colour image topic (``image = rgb``); None picks it automatically.
         depth_topic: Depth image topic; None picks it automatically.
         gt_topic: Ground-truth topic; None picks it, ``none`` leaves it out.
         gt_frame: The frame a PoseStamped ground truth describes; None takes the root of
@@ -87,7 +93,9 @@ class ConvertOptions:
 
     """
 
+    image: ImageSource = 'thermal'
     thermal_topic: str | None = None
+    rgb_topic: str | None = None
     depth_topic: str | None = None
     gt_topic: str | None = None
     gt_frame: str | None = None
@@ -145,26 +153,33 @@ def convert_bag(
     refiner = parse_refiner(opts.refine)
     if opts.colormap:
         apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)  # fail before reading
+    thermal = opts.image == 'thermal'
     with open_bag(bag_path, salvage=opts.salvage) as bag:
         choice = choose_topics(
             bag.topics,
             thermal=opts.thermal_topic,
             depth='none' if opts.depth == 'none' else opts.depth_topic,
-            rgb='none',
+            rgb=opts.rgb_topic if not thermal else 'none',
             gt=opts.gt_topic,
-            required=('thermal', 'depth') if opts.depth == 'sensor' else ('thermal',),
+            required=(opts.image, 'depth') if opts.depth == 'sensor' else (opts.image,),
         )
-        assert choice.thermal is not None
-        thermal_cam = _thermal_intrinsics(bag, choice, opts)
+        # The image stream: the clock everything pairs with and the camera of the output.
+        image_topic = choice.thermal if thermal else choice.rgb
+        image_info = choice.thermal_info if thermal else choice.rgb_info
+        assert image_topic is not None
+        image_cam = _image_intrinsics(bag, image_topic, image_info, opts)
         tf = bag.static_transforms(choice.tf_static) if choice.tf_static else StaticTransforms()
-        depth_cam, t_thermal_depth = _depth_geometry(bag, choice, opts, tf)
+        depth_cam, t_image_depth = _depth_geometry(bag, choice, image_topic, opts, tf)
         window = _window(bag, opts)
         report = ConvertReport(
             sequence=str(out),
             bag=str(bag_path),
             topics={
-                'thermal': choice.thermal,
-                'thermal_info': choice.thermal_info,
+                'image': opts.image,
+                'thermal': choice.thermal if thermal else None,
+                'thermal_info': choice.thermal_info if thermal else None,
+                'rgb': None if thermal else choice.rgb,
+                'rgb_info': None if thermal else choice.rgb_info,
                 'depth': choice.depth,
                 'depth_info': choice.depth_info,
                 'groundtruth': choice.gt,
@@ -172,7 +187,7 @@ def convert_bag(
             },
             salvage=bag.salvage_note,
         )
-        gt = _groundtruth(bag, choice, opts, tf, window) if choice.gt else None
+        gt = _groundtruth(bag, choice, image_topic, opts, tf, window) if choice.gt else None
 
         nuc = NucDetector()
         assoc: StreamAssociator[
@@ -202,8 +217,8 @@ def convert_bag(
                     depth = register_depth(
                         depth_src,
                         source=depth_cam,
-                        target=thermal_cam,
-                        t_target_source=t_thermal_depth,
+                        target=image_cam,
+                        t_target_source=t_image_depth,
                     )
                 seq.add(stamp, image, depth, raw if opts.keep_raw else None)
 
@@ -220,8 +235,8 @@ def convert_bag(
                     stage.submit(write, pair.stamp_s, raw, image, pair.other)
                     stamps.append(pair.stamp_s)
 
-            topics = [choice.thermal] + ([choice.depth] if choice.depth else [])
-            total = bag.topics[choice.thermal].count + (
+            topics = [image_topic] + ([choice.depth] if choice.depth else [])
+            total = bag.topics[image_topic].count + (
                 bag.topics[choice.depth].count if choice.depth else 0
             )
             try:
@@ -232,10 +247,18 @@ def convert_bag(
                     desc=f'convert {bag_path.name}',
                 ):
                     t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
-                    if topic == choice.thermal:
+                    if topic == image_topic and not thermal:
+                        report.thermal_frames += 1
+                        bgr = _colour_bgr(msg, topic, image_cam)
+                        thermal_index += 1
+                        if (thermal_index - 1) % opts.every:
+                            dropped['every'] += 1
+                            continue
+                        emit(assoc.push_master(t, (bgr, bgr)))
+                    elif topic == image_topic:
                         report.thermal_frames += 1
                         raw = decode_image(msg, topic=topic)
-                        _check_thermal(raw, topic, thermal_cam)
+                        _check_thermal(raw, topic, image_cam)
                         status = nuc.update(raw, t)
                         if status.event is not None:
                             refiner.reset()  # the offset jumped: re-acquire the range now
@@ -274,10 +297,10 @@ def convert_bag(
             fps = _frame_rate(stamps)
             seq.write_text(
                 'orbslam3.yaml',
-                orbslam3_settings(thermal_cam, fps=fps, depth_factor=opts.depth_factor, rgb=False),
+                orbslam3_settings(image_cam, fps=fps, depth_factor=opts.depth_factor, rgb=False),
             )
             report.wall_s = time.perf_counter() - started
-            seq.write_json('thermbench.json', _provenance(report, opts, thermal_cam, fps))
+            seq.write_json('thermbench.json', _provenance(report, opts, image_cam, fps))
     log.info('converted %s: %d frames', bag_path, report.frames_written)
     return report
 
@@ -321,6 +344,25 @@ def _check_options(opts: ConvertOptions) -> None:
     if not opts.depth_factor > 0:
         msg = f'--depth-factor must be positive, got {opts.depth_factor}'
         raise InputError(msg)
+    if opts.image not in ('thermal', 'rgb'):
+        msg = f'--image {opts.image!r}: choose thermal or rgb'
+        raise InputError(msg)
+    if opts.image == 'rgb':
+        thermal_only = [
+            flag
+            for flag, used in (
+                ('--refine', opts.refine != DEFAULT_REFINE),
+                ('--colormap', opts.colormap is not None),
+                ('--keep-raw', opts.keep_raw),
+            )
+            if used
+        ]
+        if thermal_only:
+            msg = (
+                f'{", ".join(thermal_only)} only apply to thermal images; drop them with '
+                '--image rgb (the colour frames go to ORB-SLAM3 as recorded)'
+            )
+            raise InputError(msg)
     if opts.depth not in ('sensor', 'none'):
         msg = f'--depth {opts.depth!r}: choose sensor or none'
         raise InputError(msg)
@@ -349,23 +391,23 @@ def _first_message(bag: Bag, topic: str) -> Any:
     return None
 
 
-def _thermal_intrinsics(bag: Bag, choice: TopicChoice, opts: ConvertOptions) -> Intrinsics:
+def _image_intrinsics(
+    bag: Bag, topic: str, info_topic: str | None, opts: ConvertOptions
+) -> Intrinsics:
     if opts.intrinsics is not None:
         cam = read_intrinsics(opts.intrinsics)
-    elif choice.thermal_info is not None:
-        cam = camera_info_to_intrinsics(
-            _first_message(bag, choice.thermal_info), topic=choice.thermal_info
-        )
+    elif info_topic is not None:
+        cam = camera_info_to_intrinsics(_first_message(bag, info_topic), topic=info_topic)
     else:
         msg = (
-            f'thermal topic {choice.thermal} has no camera_info beside it; pass '
+            f'{opts.image} topic {topic} has no camera_info beside it; pass '
             '--intrinsics FILE (a ROS camera_calibration YAML)'
         )
         raise InputError(msg)
-    info = bag.topics[str(choice.thermal)]
+    info = bag.topics[topic]
     if info.width is not None and (info.width, info.height) != (cam.width, cam.height):
         msg = (
-            f'thermal images on {choice.thermal} are {info.width}x{info.height} but the '
+            f'{opts.image} images on {topic} are {info.width}x{info.height} but the '
             f'intrinsics say {cam.width}x{cam.height}; pass matching --intrinsics'
         )
         raise InputError(msg)
@@ -373,7 +415,7 @@ def _thermal_intrinsics(bag: Bag, choice: TopicChoice, opts: ConvertOptions) -> 
 
 
 def _depth_geometry(
-    bag: Bag, choice: TopicChoice, opts: ConvertOptions, tf: StaticTransforms
+    bag: Bag, choice: TopicChoice, image_topic: str, opts: ConvertOptions, tf: StaticTransforms
 ) -> tuple[Intrinsics | None, FloatArray]:
     if opts.depth == 'none' or choice.depth is None:
         return None, np.eye(4)
@@ -385,16 +427,16 @@ def _depth_geometry(
     )
     if opts.extrinsics is not None:
         return depth_cam, read_extrinsics(opts.extrinsics)
-    thermal_frame = bag.topics[str(choice.thermal)].frame_id or ''
+    image_frame = bag.topics[image_topic].frame_id or ''
     depth_frame = bag.topics[choice.depth].frame_id or ''
-    if thermal_frame == depth_frame:
+    if image_frame == depth_frame:
         return depth_cam, np.eye(4)
     try:
-        return depth_cam, tf.lookup(target=thermal_frame, source=depth_frame)
+        return depth_cam, tf.lookup(target=image_frame, source=depth_frame)
     except InputError as err:
         msg = (
-            f'no transform from the depth frame {depth_frame!r} to the thermal frame '
-            f'{thermal_frame!r} in tf_static ({err}); pass --extrinsics FILE'
+            f'no transform from the depth frame {depth_frame!r} to the {opts.image} frame '
+            f'{image_frame!r} in tf_static ({err}); pass --extrinsics FILE'
         )
         raise InputError(msg) from None
 
@@ -409,6 +451,21 @@ def _check_thermal(raw: npt.NDArray[Any], topic: str, cam: Intrinsics) -> None:
             f'{cam.width}x{cam.height}; the stream changed size'
         )
         raise InputError(msg)
+
+
+def _colour_bgr(msg: Any, topic: str, cam: Intrinsics) -> npt.NDArray[np.uint8]:
+    encoding = image_encoding(msg)
+    image = decode_image(msg, topic=topic)
+    if image.ndim != 3 or image.dtype != np.uint8:
+        msg_ = f'colour topic {topic} has encoding {encoding}; expected rgb8, bgr8, rgba8 or bgra8'
+        raise InputError(msg_)
+    if image.shape[:2] != (cam.height, cam.width):
+        msg_ = (
+            f'a colour frame on {topic} is {image.shape[1]}x{image.shape[0]}, the camera '
+            f'{cam.width}x{cam.height}; the stream changed size'
+        )
+        raise InputError(msg_)
+    return np.ascontiguousarray(to_rgb(image, encoding)[..., ::-1])  # PNGs are written BGR
 
 
 def _depth_metres(msg: Any, topic: str) -> npt.NDArray[np.float32]:
@@ -438,17 +495,18 @@ class _Groundtruth:
     poses: list[FloatArray]
 
 
-def _groundtruth(
+def _groundtruth(  # noqa: PLR0917 - private, one caller
     bag: Bag,
     choice: TopicChoice,
+    image_topic: str,
     opts: ConvertOptions,
     tf: StaticTransforms,
     window: tuple[int | None, int | None],
 ) -> _Groundtruth:
-    """Ground-truth poses of the thermal optical frame in the world (camera-to-world)."""
+    """Ground-truth poses of the image camera's optical frame in the world (camera-to-world)."""
     topic = str(choice.gt)
     msgtype = bag.topics[topic].msgtype
-    thermal_frame = bag.topics[str(choice.thermal)].frame_id or ''
+    thermal_frame = bag.topics[image_topic].frame_id or ''
     stamps: list[float] = []
     poses: list[FloatArray] = []
     if msgtype not in POSE_TYPES:
@@ -539,7 +597,7 @@ def _provenance(
         'python': platform.python_version(),
         'created_by': 'thermbench convert bag',
         'options': options,
-        'thermal_camera': asdict(cam),
+        'image_camera': asdict(cam),
         'fps': fps,
         **json.loads(json.dumps(asdict(report))),
     }

@@ -32,7 +32,7 @@ from thermbench import __version__
 from thermbench.convert import ConvertOptions, convert_bag
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.evaluation.plots import write_figures
-from thermbench.evaluation.trajectory import ate_session, read_tum
+from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.sim import SimOptions, simulate
 from thermbench.slam.run import run_slam
 
@@ -53,7 +53,9 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         'format': (str,),
     },
     'convert': {
+        'image': (str,),
         'thermal_topic': (str,),
+        'rgb_topic': (str,),
         'depth_topic': (str,),
         'gt_topic': (str,),
         'gt_frame': (str,),
@@ -168,13 +170,43 @@ def load_pipeline(path: Path, overrides: list[str] | None = None) -> Pipeline:
     for table, key in _PATH_KEYS:
         if key in tables.get(table, {}):
             tables[table][key] = str((path.parent / tables[table][key]).resolve())
+    name = str(tables.get('pipeline', {}).get('name', path.stem))
     if 'suite' in tables:
-        return Pipeline(path=path, name=path.stem, tables=tables)
+        listed = tables['suite'].get('pipelines')
+        if not listed or not all(isinstance(p, str) for p in listed):
+            msg = f'{path}: [suite] pipelines must be a list of pipeline file names'
+            raise InputError(msg)
+        return Pipeline(path=path, name=name, tables=tables)
     if 'bag' not in tables.get('input', {}) and 'input.simulate' not in tables:
         msg = f'{path}: [input] needs bag = "FILE" or an [input.simulate] table'
         raise InputError(msg)
-    name = str(tables.get('pipeline', {}).get('name', path.stem))
     return Pipeline(path=path, name=name, tables=tables)
+
+
+def is_suite(path: Path) -> bool:
+    """Whether a pipeline file is a suite (``[suite] pipelines = [...]``)."""
+    try:
+        return 'suite' in tomllib.loads(path.read_text(encoding='utf-8'))
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # load_pipeline says what is wrong with it
+
+
+def expand(paths: list[Path]) -> list[Path]:
+    """Pipeline files, with each suite file replaced by the files it lists.
+
+    Raises:
+        InputError: A missing or malformed file, or a suite entry that is not a list of
+            file names.
+
+    """
+    out: list[Path] = []
+    for path in paths:
+        pipe = load_pipeline(path)
+        if 'suite' not in pipe.tables:
+            out.append(path)
+            continue
+        out.extend(expand([path.parent / p for p in pipe.tables['suite']['pipelines']]))
+    return out
 
 
 def _check_keys(path: Path, text: str, table: str, keys: dict[str, Any]) -> None:
@@ -222,6 +254,8 @@ class PipelineResult:
     report_md: Path
     reused_sequence: bool
     stage_s: dict[str, float]
+    ate: SessionAte | None = None
+    groundtruth: Path | None = None
 
 
 def _hash(*parts: object) -> str:
@@ -353,8 +387,109 @@ def run_pipeline(
         figure_files = write_figures(figures, read_tum(seq / 'groundtruth.txt'), result.runs)
     report_md = _write_report(out, pipe, metrics, figure_files, reused, stages)
     return PipelineResult(
-        out_dir=out, metrics=metrics, report_md=report_md, reused_sequence=reused, stage_s=stages
+        out_dir=out,
+        metrics=metrics,
+        report_md=report_md,
+        reused_sequence=reused,
+        stage_s=stages,
+        ate=result,
+        groundtruth=seq / 'groundtruth.txt',
     )
+
+
+@dataclass
+class SuiteResult:
+    """A suite run: each member pipeline's result and the comparison report."""
+
+    out_dir: Path
+    members: list[PipelineResult]
+    report_md: Path
+
+
+def run_suite(
+    path: Path, *, overrides: list[str] | None = None, out_root: Path = Path('out')
+) -> SuiteResult:
+    """Run every pipeline a suite file lists and write a report comparing them.
+
+    The comparison (``OUT/<suite>/report.md``) has one column per pipeline and figures with
+    each pipeline's median run (by RMSE) against the first pipeline's ground truth, all
+    aligned as their pipelines say. The paper's bright scenario, RGB-D against thermal, is
+    ``pipelines/compare_bright.toml``.
+
+    Raises:
+        InputError: A bad suite or member pipeline.
+        ThermbenchError: A member failed (the message names it and the stage).
+
+    """
+    suite = load_pipeline(path, overrides)
+    if 'suite' not in suite.tables:
+        msg = f'{path}: not a suite (no [suite] pipelines = [...])'
+        raise InputError(msg)
+    members: list[PipelineResult] = []
+    for member in expand([path]):
+        try:
+            members.append(run_pipeline(member, overrides=overrides, out_root=out_root))
+        except ThermbenchError as err:
+            err.args = (f'{member.name}: {err}',)
+            raise
+    out = out_root / suite.name
+    out.mkdir(parents=True, exist_ok=True)
+    report_md = _write_comparison(out, suite, members)
+    return SuiteResult(out_dir=out, members=members, report_md=report_md)
+
+
+def _median_run(result: SessionAte) -> AteResult:
+    ranked = sorted(result.runs, key=lambda r: r.translation.rmse)
+    return ranked[(len(ranked) - 1) // 2]
+
+
+def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult]) -> Path:
+    names = [m.out_dir.name for m in members]
+    figures: list[Path] = []
+    shown = [(m, m.ate) for m in members if m.ate is not None and m.ate.runs]
+    if shown and shown[0][0].groundtruth is not None:
+        folder = out / 'figures'
+        if folder.exists():
+            shutil.rmtree(folder)
+        figures = write_figures(
+            folder,
+            read_tum(shown[0][0].groundtruth),
+            [_median_run(ate) for _, ate in shown],
+            labels=[m.out_dir.name for m, _ in shown],
+        )
+    (out / 'report.json').write_text(
+        json.dumps(
+            {
+                'suite': suite.name,
+                'pipelines': {m.out_dir.name: m.metrics for m in members},
+                'reports': {m.out_dir.name: str(m.report_md) for m in members},
+                'figures': [str(f.relative_to(out)) for f in figures],
+            },
+            indent=2,
+        )
+    )
+    head = '| metric (median over runs) | ' + ' | '.join(names) + ' |'
+    rule = '|---|' + '---|' * len(names)
+    rows = [
+        f'| {label} | ' + ' | '.join(_fmt(m.metrics.get(key)) for m in members) + ' |'
+        for key, label in _AXIS_ROWS
+    ]
+    links = '\n'.join(
+        f'- {m.out_dir.name}: [{m.report_md.relative_to(out.parent)}]'
+        f'(../{m.report_md.relative_to(out.parent)})'
+        for m in members
+    )
+    pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
+    md = (
+        f'# {suite.name}\n\n{suite.table("pipeline").get("description", "")}\n\n'
+        f'Suite: `{suite.path}`; thermbench {__version__}. Figures: the median run of each '
+        f'pipeline; ground truth of {names[0]}.\n\n'
+        f'{head}\n{rule}\n' + '\n'.join(rows) + f'\n\nPer-pipeline reports:\n{links}\n\n'
+        f'{pictures}\n'
+    )
+    path = out / 'report.md'
+    path.write_text(md)
+    return path
 
 
 class _Stage:
@@ -392,18 +527,7 @@ def _write_report(  # noqa: PLR0917 - private, one caller
             indent=2,
         )
     )
-    axis = [
-        ('rmse_x_median', 'X RMSE'),
-        ('rmse_y_median', 'Y RMSE'),
-        ('rmse_z_median', 'Z RMSE'),
-        ('rmse_median', 'Euclidean RMSE'),
-        ('mean_median', 'Euclidean mean'),
-        ('max_median', 'Euclidean max'),
-        ('rot_rmse_deg_median', 'rotation RMSE (deg)'),
-        ('coverage_median', 'coverage'),
-        ('ok_fraction_median', 'frames tracked OK'),
-    ]
-    rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in axis)
+    rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in _AXIS_ROWS)
     pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
     md = (
         f'# {pipe.name}\n\n{pipe.table("pipeline").get("description", "")}\n\n'
@@ -416,6 +540,19 @@ def _write_report(  # noqa: PLR0917 - private, one caller
     path = out / 'report.md'
     path.write_text(md)
     return path
+
+
+_AXIS_ROWS = [
+    ('rmse_x_median', 'X RMSE'),
+    ('rmse_y_median', 'Y RMSE'),
+    ('rmse_z_median', 'Z RMSE'),
+    ('rmse_median', 'Euclidean RMSE'),
+    ('mean_median', 'Euclidean mean'),
+    ('max_median', 'Euclidean max'),
+    ('rot_rmse_deg_median', 'rotation RMSE (deg)'),
+    ('coverage_median', 'coverage'),
+    ('ok_fraction_median', 'frames tracked OK'),
+]
 
 
 def _fmt(value: float | None) -> str:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.pipeline import Pipeline, load_pipeline, run_pipeline
+from thermbench.pipeline import Pipeline, expand, load_pipeline, run_pipeline
 
 
 @dataclass(frozen=True)
@@ -56,31 +55,6 @@ class RegressReport:
     def passed(self) -> bool:
         """No metric regressed and every pipeline ran."""
         return not self.errors and all(c.passed for c in self.checks)
-
-
-def expand(paths: list[Path]) -> list[Path]:
-    """Pipeline files, with each suite file replaced by the files it lists.
-
-    Raises:
-        InputError: A missing file or a suite entry that is not a list of file names.
-
-    """
-    out: list[Path] = []
-    for path in paths:
-        if not path.is_file():
-            msg = f'pipeline {path} does not exist'
-            raise InputError(msg)
-        data = tomllib.loads(path.read_text(encoding='utf-8'))
-        suite = data.get('suite')
-        if suite is None:
-            out.append(path)
-            continue
-        listed = suite.get('pipelines') if isinstance(suite, dict) else None
-        if not isinstance(listed, list) or not all(isinstance(p, str) for p in listed):
-            msg = f'{path}: [suite] pipelines must be a list of pipeline file names'
-            raise InputError(msg)
-        out.extend(expand([path.parent / p for p in listed]))
-    return out
 
 
 def _rules(pipe: Pipeline) -> dict[str, dict[str, Any]]:

@@ -30,6 +30,7 @@ def register(sub: Any) -> None:
     p.add_argument('out', metavar='OUT', type=Path, help='the sequence directory to write')
     topics = p.add_argument_group('topics (picked automatically when unambiguous)')
     topics.add_argument('--thermal-topic', metavar='TOPIC')
+    topics.add_argument('--rgb-topic', metavar='TOPIC', help='colour topic (with --image rgb)')
     topics.add_argument('--depth-topic', metavar='TOPIC')
     topics.add_argument('--gt-topic', metavar='TOPIC', help="ground truth; 'none' leaves it out")
     topics.add_argument(
@@ -57,7 +58,14 @@ def register(sub: Any) -> None:
         metavar='S',
         help='largest thermal-depth stamp difference (default 0.02)',
     )
-    image = p.add_argument_group('thermal image')
+    image = p.add_argument_group('image')
+    image.add_argument(
+        '--image',
+        choices=('thermal', 'rgb'),
+        default='thermal',
+        help='the stream ORB-SLAM3 sees: thermal, refined (default), or the colour camera '
+        'as recorded (the RGB-D baseline; depth and ground truth follow that camera)',
+    )
     image.add_argument(
         '--refine',
         default=DEFAULT_REFINE,
@@ -72,7 +80,7 @@ def register(sub: Any) -> None:
         '--intrinsics',
         type=Path,
         metavar='FILE',
-        help='thermal camera calibration (ROS camera_calibration YAML), when '
+        help='image camera calibration (ROS camera_calibration YAML), when '
         'the bag has no camera_info',
     )
     depth = p.add_argument_group('depth')
@@ -103,7 +111,9 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Convert and print a summary."""
     options = ConvertOptions(
+        image=args.image,
         thermal_topic=args.thermal_topic,
+        rgb_topic=args.rgb_topic,
         depth_topic=args.depth_topic,
         gt_topic=args.gt_topic,
         gt_frame=args.gt_frame,
@@ -126,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     drops = ', '.join(f'{k} {v}' for k, v in report.dropped.items() if v) or 'none'
     print(
         f'wrote {args.out}: {report.frames_written} frames from {report.thermal_frames} '
-        f'thermal ({drops} dropped), {len(report.nuc_events)} FFC, '
+        f'{args.image} ({drops} dropped), {len(report.nuc_events)} FFC, '
         f'{report.groundtruth_poses} ground-truth poses, {report.wall_s:.1f} s'
     )
     if report.salvage:

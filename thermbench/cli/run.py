@@ -6,16 +6,17 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from thermbench.pipeline import run_pipeline
+from thermbench.pipeline import PipelineResult, is_suite, run_pipeline, run_suite
 
 
 def register(sub: Any) -> None:
     """Add the ``run`` subcommand."""
     p: argparse.ArgumentParser = sub.add_parser(
         'run',
-        help='run a pipeline file: convert, run-slam, ate, report',
+        help='run a pipeline file (or a suite of them): convert, run-slam, ate, report',
         description='Run a declarative pipeline (pipelines/*.toml) and write its report. '
-        'The converted sequence is reused when the bag and [convert] did not change.',
+        'The converted sequence is reused when the bag and [convert] did not change. A suite '
+        'file ([suite] pipelines = [...]) runs each and writes a report comparing them.',
     )
     p.add_argument('pipeline', metavar='PIPELINE', type=Path)
     p.add_argument(
@@ -37,8 +38,20 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run and say where the report is."""
+    """Run a pipeline (or each pipeline of a suite) and say where the report is."""
+    if is_suite(args.pipeline):
+        suite = run_suite(args.pipeline, overrides=args.overrides, out_root=args.out)
+        for member in suite.members:
+            _print_result(member)
+        print(f'comparison: {suite.report_md}')
+        return 0
     result = run_pipeline(args.pipeline, overrides=args.overrides, out_root=args.out)
+    _print_result(result)
+    print(f'report: {result.report_md}')
+    return 0
+
+
+def _print_result(result: PipelineResult) -> None:
     rmse, ok = result.metrics.get('rmse_median'), result.metrics.get('ok_fraction_median')
     times = ', '.join(f'{k} {v:.1f} s' for k, v in result.stage_s.items())
     print(
@@ -47,5 +60,3 @@ def run(args: argparse.Namespace) -> int:
         f'{"-" if ok is None else f"{ok:.0%}"}; sequence '
         f'{"reused" if result.reused_sequence else "converted"}; {times}'
     )
-    print(f'report: {result.report_md}')
-    return 0
