@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from thermbench import __version__
+from thermbench.depth.onnx import DepthModel, resolve_model
 from thermbench.depth.register import register_depth
 from thermbench.errors import InputError
 from thermbench.io.bags import Bag, open_bag
@@ -57,7 +58,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-DepthSource = Literal['sensor', 'none']
+DepthSource = Literal['sensor', 'model', 'none']
 ImageSource = Literal['thermal', 'rgb']
 
 
@@ -80,9 +81,16 @@ class ConvertOptions:
         end_s: Stop this many seconds from the bag's start.
         every: Keep every N-th thermal frame.
         max_dt: Largest thermal-depth stamp difference of a pair (seconds).
-        refine: Refiner chain (``thermbench.thermal.refine``).
+        refine: Refiner chain (``thermbench.thermal.refine``), or ``model``: the refined
+            output (T-RefNet) of ``refine_model``, else of ``model``.
         colormap: Colour-map the refined image (e.g. ``inferno``); None keeps it gray.
-        depth: ``sensor`` (re-projected RGB-D depth) or ``none``.
+        depth: ``sensor`` (re-projected RGB-D depth), ``model`` (predicted from thermal by
+            ``model``; sensor depth, when the bag has it, goes to ``depth_gt/``) or ``none``.
+        model: ONNX depth model: a file or a bundled model's name; None: the bundled default.
+        refine_model: A separate model for ``refine = model`` (None: ``model``).
+        model_provider: onnxruntime provider: ``cpu``, ``cuda`` or ``auto``.
+        model_threads: onnxruntime threads (None: its default).
+        model_reset_gap_s: A gap between frames longer than this resets the model's state.
         depth_factor: Depth PNG value per metre.
         intrinsics: ROS camera_calibration YAML for the thermal camera (overrides
             camera_info).
@@ -107,6 +115,11 @@ class ConvertOptions:
     refine: str = DEFAULT_REFINE
     colormap: str | None = None
     depth: DepthSource = 'sensor'
+    model: str | None = None
+    refine_model: str | None = None
+    model_provider: str = 'cpu'
+    model_threads: int | None = None
+    model_reset_gap_s: float = 0.5
     depth_factor: float = 5000.0
     intrinsics: Path | None = None
     extrinsics: Path | None = None
@@ -131,6 +144,7 @@ class ConvertReport:
     span_s: tuple[float, float] | None = None
     wall_s: float = 0.0
     salvage: str | None = None
+    model: dict[str, Any] | None = None
 
 
 def convert_bag(
@@ -150,7 +164,7 @@ def convert_bag(
     opts = options or ConvertOptions()
     _check_options(opts)
     started = time.perf_counter()
-    refiner = parse_refiner(opts.refine)
+    refiner = None if opts.refine == MODEL else parse_refiner(opts.refine)
     if opts.colormap:
         apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)  # fail before reading
     thermal = opts.image == 'thermal'
@@ -170,6 +184,7 @@ def convert_bag(
         image_cam = _image_intrinsics(bag, image_topic, image_info, opts)
         tf = bag.static_transforms(choice.tf_static) if choice.tf_static else StaticTransforms()
         depth_cam, t_image_depth = _depth_geometry(bag, choice, image_topic, opts, tf)
+        depth_model, refine_model = _models(opts, image_cam)
         window = _window(bag, opts)
         report = ConvertReport(
             sequence=str(out),
@@ -190,9 +205,9 @@ def convert_bag(
         gt = _groundtruth(bag, choice, image_topic, opts, tf, window) if choice.gt else None
 
         nuc = NucDetector()
-        assoc: StreamAssociator[
-            tuple[npt.NDArray[Any], npt.NDArray[np.uint8]], npt.NDArray[np.float32]
-        ] = StreamAssociator(max_dt=opts.max_dt)
+        assoc: StreamAssociator[_Frame, npt.NDArray[np.float32]] = StreamAssociator(
+            max_dt=opts.max_dt
+        )
         dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
         stamps: list[float] = []
         with SequenceWriter(
@@ -201,6 +216,7 @@ def convert_bag(
             depth_factor=opts.depth_factor,
             keep_raw=opts.keep_raw,
             workers=opts.workers,
+            depth_gt=depth_model is not None and depth_cam is not None,
         ) as seq:
             # Registration and handing frames to the writer run on one background thread
             # (numpy and OpenCV release the GIL), overlapping with reading and refining.
@@ -208,31 +224,34 @@ def convert_bag(
 
             def write(
                 stamp: float,
-                raw: npt.NDArray[Any],
-                image: npt.NDArray[np.uint8],
+                frame: _Frame,
                 depth_src: npt.NDArray[np.float32] | None,
             ) -> None:
-                depth = None
+                sensor = None
                 if depth_src is not None and depth_cam is not None:
-                    depth = register_depth(
+                    sensor = register_depth(
                         depth_src,
                         source=depth_cam,
                         target=image_cam,
                         t_target_source=t_image_depth,
                     )
-                seq.add(stamp, image, depth, raw if opts.keep_raw else None)
+                if frame.predicted is None:
+                    seq.add(stamp, frame.image, sensor, frame.raw if opts.keep_raw else None)
+                else:
+                    seq.add(
+                        stamp,
+                        frame.image,
+                        frame.predicted,
+                        frame.raw if opts.keep_raw else None,
+                        depth_gt_m=sensor,
+                    )
 
-            def emit(
-                pairs: list[
-                    Pair[tuple[npt.NDArray[Any], npt.NDArray[np.uint8]], npt.NDArray[np.float32]]
-                ],
-            ) -> None:
+            def emit(pairs: list[Pair[_Frame, npt.NDArray[np.float32]]]) -> None:
                 for pair in pairs:
-                    raw, image = pair.item
                     if opts.depth == 'sensor' and pair.other is None:
                         dropped['no_depth'] += 1
                         continue
-                    stage.submit(write, pair.stamp_s, raw, image, pair.other)
+                    stage.submit(write, pair.stamp_s, pair.item, pair.other)
                     stamps.append(pair.stamp_s)
 
             topics = [image_topic] + ([choice.depth] if choice.depth else [])
@@ -254,24 +273,39 @@ def convert_bag(
                         if (thermal_index - 1) % opts.every:
                             dropped['every'] += 1
                             continue
-                        emit(assoc.push_master(t, (bgr, bgr)))
+                        emit(assoc.push_master(t, _Frame(bgr, bgr)))
                     elif topic == image_topic:
                         report.thermal_frames += 1
                         raw = decode_image(msg, topic=topic)
                         _check_thermal(raw, topic, image_cam)
                         status = nuc.update(raw, t)
                         if status.event is not None:
-                            refiner.reset()  # the offset jumped: re-acquire the range now
+                            # The offset jumped: re-acquire the range, forget the state.
+                            for stateful in (refiner, depth_model, refine_model):
+                                if stateful is not None:
+                                    stateful.reset()
                         if status.frozen:
                             dropped['ffc_frozen'] += 1
                             continue
-                        gray = refiner(raw)
                         thermal_index += 1
+                        if refiner is not None:
+                            gray = refiner(raw)
                         if (thermal_index - 1) % opts.every:
                             dropped['every'] += 1
                             continue
+                        predicted = None
+                        if depth_model is not None:
+                            prediction = depth_model.step(raw, t)
+                            predicted = prediction.depth
+                            if refiner is None and refine_model is None:
+                                assert prediction.refined is not None  # checked in _models
+                                gray = prediction.refined
+                        if refine_model is not None:
+                            refined = refine_model.step(raw, t).refined
+                            assert refined is not None  # checked in _models
+                            gray = refined
                         image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
-                        emit(assoc.push_master(t, (raw, image)))
+                        emit(assoc.push_master(t, _Frame(raw, image, predicted)))
                     else:
                         report.depth_frames += 1
                         emit(assoc.push_other(t, _depth_metres(msg, topic)))
@@ -292,6 +326,7 @@ def convert_bag(
             dropped['duplicates'] = assoc.stats.duplicates
             dropped['out_of_order'] = assoc.stats.out_of_order
             report.dropped = dropped
+            report.model = _model_report(depth_model, refine_model)
             if gt is not None:
                 report.groundtruth_poses = _write_groundtruth(seq, gt, stamps, choice)
             fps = _frame_rate(stamps)
@@ -306,6 +341,57 @@ def convert_bag(
 
 
 # -- pieces ---------------------------------------------------------------------------------
+
+MODEL = 'model'
+
+
+@dataclass
+class _Frame:
+    """A thermal (or colour) frame on its way to the writer."""
+
+    raw: npt.NDArray[Any]
+    image: npt.NDArray[np.uint8]
+    predicted: npt.NDArray[np.float32] | None = None
+
+
+def _models(opts: ConvertOptions, cam: Intrinsics) -> tuple[DepthModel | None, DepthModel | None]:
+    """The depth model and a separate refinement model, as the options ask."""
+    wants_refined = opts.refine == MODEL
+    kwargs: dict[str, Any] = {
+        'frame_size': (cam.width, cam.height),
+        'provider': opts.model_provider,
+        'threads': opts.model_threads,
+        'max_gap_s': opts.model_reset_gap_s,
+    }
+    depth_model = None
+    if opts.depth == 'model':
+        depth_model = DepthModel(
+            resolve_model(opts.model),
+            need_depth=True,
+            need_refined=wants_refined and opts.refine_model is None,
+            **kwargs,
+        )
+    refine_model = None
+    if wants_refined and (opts.refine_model is not None or depth_model is None):
+        name = opts.refine_model if opts.refine_model is not None else opts.model
+        refine_model = DepthModel(resolve_model(name), need_refined=True, **kwargs)
+    return depth_model, refine_model
+
+
+def _model_report(*models: DepthModel | None) -> dict[str, Any] | None:
+    used = {
+        role: {
+            'path': str(m.path),
+            'size': list(m.size),
+            'normalisation': str(m.contract.normalisation),
+            'frames': m.frames,
+            'resets': m.resets,
+            'metadata': m.contract.metadata,
+        }
+        for role, m in zip(('depth', 'refine'), models, strict=True)
+        if m is not None
+    }
+    return used or None
 
 
 class _Background:
@@ -354,6 +440,7 @@ def _check_options(opts: ConvertOptions) -> None:
                 ('--refine', opts.refine != DEFAULT_REFINE),
                 ('--colormap', opts.colormap is not None),
                 ('--keep-raw', opts.keep_raw),
+                ('--depth model', opts.depth == 'model'),
             )
             if used
         ]
@@ -363,8 +450,16 @@ def _check_options(opts: ConvertOptions) -> None:
                 '--image rgb (the colour frames go to ORB-SLAM3 as recorded)'
             )
             raise InputError(msg)
-    if opts.depth not in ('sensor', 'none'):
-        msg = f'--depth {opts.depth!r}: choose sensor or none'
+    if opts.depth not in ('sensor', 'model', 'none'):
+        msg = f'--depth {opts.depth!r}: choose sensor, model or none'
+        raise InputError(msg)
+    if opts.model_provider not in ('cpu', 'cuda', 'auto'):
+        msg = f'--model-provider {opts.model_provider!r}: choose cpu, cuda or auto'
+        raise InputError(msg)
+    if not opts.model_reset_gap_s > 0:
+        msg = (
+            f'--model-reset-gap must be a positive number of seconds, got {opts.model_reset_gap_s}'
+        )
         raise InputError(msg)
     if opts.stamp not in ('header', 'bag'):
         msg = f'--stamp {opts.stamp!r}: choose header or bag'

@@ -70,7 +70,8 @@ def register(sub: Any) -> None:
         '--refine',
         default=DEFAULT_REFINE,
         metavar='METHOD[+METHOD]',
-        help=f'refinement chain (default {DEFAULT_REFINE}). {methods}',
+        help=f"refinement chain (default {DEFAULT_REFINE}), or model: the ONNX model's "
+        f'refined output (T-RefNet). {methods}',
     )
     image.add_argument('--colormap', metavar='NAME', help='colour-map the refined image')
     image.add_argument(
@@ -86,9 +87,37 @@ def register(sub: Any) -> None:
     depth = p.add_argument_group('depth')
     depth.add_argument(
         '--depth',
-        choices=('sensor', 'none'),
+        choices=('sensor', 'model', 'none'),
         default='sensor',
-        help='sensor: RGB-D depth re-projected into the thermal camera',
+        help='sensor: RGB-D depth re-projected into the thermal camera; model: predicted '
+        'from thermal by an ONNX model (the sensor depth, if recorded, goes to depth_gt/)',
+    )
+    depth.add_argument(
+        '--model',
+        metavar='FILE|NAME',
+        help='the ONNX model for --depth model / --refine model: a file or a bundled '
+        "model's name (default: the bundled default; see thermbench model list)",
+    )
+    depth.add_argument(
+        '--refine-model',
+        metavar='FILE|NAME',
+        help='a separate refinement-only model for --refine model',
+    )
+    depth.add_argument(
+        '--model-provider',
+        choices=('cpu', 'cuda', 'auto'),
+        default='cpu',
+        help='onnxruntime provider (default cpu; auto takes CUDA when offered)',
+    )
+    depth.add_argument(
+        '--model-threads', type=int, metavar='N', help='onnxruntime threads (default: its own)'
+    )
+    depth.add_argument(
+        '--model-reset-gap',
+        type=float,
+        default=0.5,
+        metavar='S',
+        help='a gap between frames longer than this resets the recurrent state (default 0.5)',
     )
     depth.add_argument(
         '--depth-factor',
@@ -125,6 +154,11 @@ def run(args: argparse.Namespace) -> int:
         refine=args.refine,
         colormap=args.colormap,
         depth=args.depth,
+        model=args.model,
+        refine_model=args.refine_model,
+        model_provider=args.model_provider,
+        model_threads=args.model_threads,
+        model_reset_gap_s=args.model_reset_gap,
         depth_factor=args.depth_factor,
         intrinsics=args.intrinsics,
         extrinsics=args.extrinsics,

@@ -14,6 +14,7 @@ from thermbench.cli import (
     convert,
     depth_eval,
     inspect,
+    model,
     regress,
     run,
     run_slam,
@@ -27,7 +28,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
-COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, run, regress)
+COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, model, run, regress)
 
 
 class _Parser(argparse.ArgumentParser):

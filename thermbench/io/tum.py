@@ -3,6 +3,7 @@
 A sequence (DESIGN.md section 4.2) is what ``convert`` writes and ``run-slam`` reads::
 
     SEQ/rgb/<t>.png  depth/<t>.png  thermal_raw/<t>.png   <t> = stamp, 6 decimals
+    SEQ/depth_gt/<t>.png         sensor depth beside predicted depth/ (for depth-eval)
     SEQ/rgb.txt depth.txt        three "#" header lines as in the TUM benchmark
     SEQ/associations.txt         "t rgb/<t>.png t depth/<t>.png", no header: ORB-SLAM3's
                                  rgbd_tum reads every line as a frame
@@ -94,6 +95,7 @@ class SequenceWriter:
         force: Replace an existing ``path`` (only once the new sequence is complete).
         depth_factor: Depth PNG units per metre (5000 as in TUM).
         keep_raw: Also write the raw 16-bit thermal frames to ``thermal_raw/``.
+        depth_gt: Also write ground-truth depth beside predicted depth (``depth_gt/``).
         workers: Threads encoding PNGs; 0 encodes in the calling thread.
         source: What the sequence was made from (the bag's name), for the list files'
             ``# file:`` line; empty by default, so that the files do not depend on where
@@ -113,6 +115,7 @@ class SequenceWriter:
         keep_raw: bool = False,
         workers: int = 2,
         source: str = '',
+        depth_gt: bool = False,
     ) -> None:
         if not (np.isfinite(depth_factor) and depth_factor > 0):
             msg = f'depth factor must be positive, got {depth_factor}'
@@ -122,6 +125,7 @@ class SequenceWriter:
         self.force = force
         self.depth_factor = float(depth_factor)
         self.keep_raw = keep_raw
+        self.depth_gt = depth_gt
         self.workers = max(int(workers), 0)
         self.source = source
         self._rgb: dict[str, bool] = {}  # stamp name -> has depth
@@ -144,6 +148,8 @@ class SequenceWriter:
             (self.partial / 'rgb').mkdir()
             if self.keep_raw:
                 (self.partial / 'thermal_raw').mkdir()
+            if self.depth_gt:
+                (self.partial / 'depth_gt').mkdir()
         except OSError as err:
             msg = f'{self.partial}: cannot create the sequence directory ({err.strerror})'
             raise InputError(msg) from None
@@ -178,6 +184,8 @@ class SequenceWriter:
         image: npt.NDArray[np.uint8],
         depth_m: npt.NDArray[np.float32] | None = None,
         raw: npt.NDArray[np.uint16] | None = None,
+        *,
+        depth_gt_m: npt.NDArray[np.float32] | None = None,
     ) -> None:
         """Add one frame; its PNGs are encoded in the background.
 
@@ -187,6 +195,8 @@ class SequenceWriter:
             depth_m: Depth in metres in the same camera, (H, W) float32, 0 = no data; or
                 None for a frame without depth (it appears in rgb.txt only).
             raw: The raw 16-bit thermal frame, written when ``keep_raw``.
+            depth_gt_m: Ground-truth depth beside a predicted ``depth_m`` (``depth_gt/``,
+                same encoding), when the writer was made with ``depth_gt``.
 
         Raises:
             InputError: Two frames with the same stamp at microsecond resolution.
@@ -217,6 +227,15 @@ class SequenceWriter:
             (self.partial / 'depth').mkdir(exist_ok=True)
             png = depth_to_png(depth_m, self.depth_factor)  # validates here, not in a thread
             jobs.append((self.partial / 'depth' / f'{name}.png', png))
+        if depth_gt_m is not None:
+            if not self.depth_gt:
+                msg = 'depth_gt_m given but the writer was made without depth_gt'
+                raise ValueError(msg)
+            if np.shape(depth_gt_m) != img.shape[:2]:
+                msg = f'depth_gt {np.shape(depth_gt_m)} and image {img.shape[:2]} differ in size'
+                raise ValueError(msg)
+            png_gt = depth_to_png(depth_gt_m, self.depth_factor)
+            jobs.append((self.partial / 'depth_gt' / f'{name}.png', png_gt))
         if self.keep_raw:
             if raw is None:
                 msg = 'keep_raw is set but the frame has no raw image'

@@ -1,0 +1,121 @@
+"""``thermbench model info|bench|list``: what an ONNX depth model exposes, and how fast it is."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+from thermbench.depth.onnx import MODELS_DIR, DepthModel, check_model, describe, resolve_model
+from thermbench.errors import InputError
+
+
+def register(sub: Any) -> None:
+    """Add ``model`` and its subcommands."""
+    parent: argparse.ArgumentParser = sub.add_parser(
+        'model', help='inspect and time ONNX depth/refinement models'
+    )
+    kinds = parent.add_subparsers(
+        dest='action', metavar='ACTION', required=True, parser_class=type(parent)
+    )
+    info = kinds.add_parser(
+        'info',
+        help="a model's contract: inputs, outputs, state, metadata, parameters, problems",
+        description='Print the contract a model exposes (DESIGN.md 4.3) and what is wrong '
+        'with it, if anything (exit code 2 then).',
+    )
+    info.add_argument('model', metavar='FILE|NAME')
+    info.set_defaults(run=run_info)
+    bench = kinds.add_parser(
+        'bench',
+        help="latency per frame at the model's resolution",
+        description='Run a model frame by frame (state carried) on synthetic raw frames at '
+        'its input size and print the latency per frame.',
+    )
+    bench.add_argument('model', metavar='FILE|NAME')
+    bench.add_argument('--frames', type=int, default=50, help='timed frames (default 50)')
+    bench.add_argument('--warmup', type=int, default=5, help='untimed frames first (default 5)')
+    bench.add_argument(
+        '--size',
+        metavar='WxH',
+        help="frame size: the camera's (resized to the model's) or, for a model of "
+        'dynamic size, the size it runs at (default: the model size, or 320x256)',
+    )
+    bench.add_argument('--threads', type=int, help='onnxruntime threads (default: its own)')
+    bench.add_argument('--provider', choices=('cpu', 'cuda', 'auto'), default='cpu')
+    bench.set_defaults(run=run_bench)
+    listing = kinds.add_parser('list', help='the bundled models')
+    listing.set_defaults(run=run_list)
+
+
+def run_info(args: argparse.Namespace) -> int:
+    """Print the contract; exit 2 when the model breaks it."""
+    contract = check_model(resolve_model(args.model))
+    print(describe(contract))
+    return 2 if contract.problems else 0
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """Time the model and print one table row."""
+    from thermbench.cli.simulate import parse_resolution  # the same WxH rules
+
+    if args.frames < 1 or args.warmup < 0:
+        msg = '--frames must be 1 or more and --warmup 0 or more'
+        raise InputError(msg)
+    path = resolve_model(args.model)
+    contract = check_model(path)
+    contract.require()
+    if args.size is not None:
+        size = parse_resolution(args.size, flag='--size')
+    else:
+        size = contract.size or (320, 256)
+    model = DepthModel(path, frame_size=size, provider=args.provider, threads=args.threads)
+    rng = np.random.default_rng(0)
+    # Boson-like raw frames: a level near 21,000 counts, a gradient and noise.
+    base = 21000 + 300 * np.linspace(0, 1, size[0])[np.newaxis, :] * np.ones((size[1], 1))
+    times = []
+    for i in range(args.warmup + args.frames):
+        raw = (base + rng.normal(0, 3, base.shape)).astype(np.uint16)
+        start = time.perf_counter()
+        model.step(raw)
+        if i >= args.warmup:
+            times.append(time.perf_counter() - start)
+    ms = np.array(times) * 1e3
+    head = ['model', 'frame', 'model size', 'threads', 'ms/frame', 'p90 ms', 'frames/s']
+    row = [
+        path.name,
+        f'{size[0]}x{size[1]}',
+        f'{model.size[0]}x{model.size[1]}',
+        str(args.threads or 'default'),
+        f'{np.median(ms):.2f}',
+        f'{np.percentile(ms, 90):.2f}',
+        f'{1e3 / np.median(ms):.1f}',
+    ]
+    widths = [max(len(h), len(c)) for h, c in zip(head, row, strict=True)]
+    print('  '.join(h.ljust(w) for h, w in zip(head, widths, strict=True)))
+    print('  '.join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
+    return 0
+
+
+def run_list(args: argparse.Namespace) -> int:
+    """The bundled models, the default first."""
+    default_file = MODELS_DIR / 'DEFAULT'
+    default = default_file.read_text(encoding='utf-8').strip() if default_file.is_file() else ''
+    models = sorted(MODELS_DIR.glob('*.onnx'), key=lambda p: (p.stem != default, p.stem))
+    if not models:
+        print('no bundled models')
+        return 0
+    for path in models:
+        c = check_model(path)
+        size = f'{c.size[0]}x{c.size[1]}' if c.size else 'dynamic'
+        mark = ' (default)' if path.stem == default else ''
+        card = path.with_suffix('.md')
+        print(
+            f'{path.stem}{mark}: {size}, {c.parameters:,} parameters, '
+            f'{len(c.states)} state(s), outputs '
+            + ', '.join(n for n, have in (('depth', c.depth), ('refined', c.refined)) if have)
+            + (f'; card {card}' if card.is_file() else '')
+        )
+    return 0
