@@ -590,3 +590,12 @@ def test_bad_option_values_are_one_line(
         (['--thermal-topic', '/nope'], '/nope'),
     ):
         _fails(capsys, ['convert', 'bag', bag, str(tmp_path / 's'), *argv], needle, tmp_path / 's')
+
+
+def test_a_bag_ending_inside_an_ffc_freeze_records_the_event(
+    bags: dict[tuple[str, str], Path], tmp_path: Path
+) -> None:
+    report = convert_bag(bags['dark_circle', 'mcap'], tmp_path / 's', ConvertOptions(end_s=1.2))
+    assert report.dropped['ffc_frozen'] >= 3
+    assert len(report.nuc_events) == 1
+    assert report.nuc_events[0]['jump_counts'] is None  # the stream never came back

@@ -139,7 +139,7 @@ class ConvertReport:
     thermal_frames: int = 0
     depth_frames: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
-    nuc_events: list[dict[str, float]] = field(default_factory=list)
+    nuc_events: list[dict[str, float | int | None]] = field(default_factory=list)
     groundtruth_poses: int = 0
     span_s: tuple[float, float] | None = None
     wall_s: float = 0.0
@@ -321,6 +321,7 @@ def convert_bag(
                 raise InputError(msg)
             report.frames_written = len(stamps)
             report.span_s = (stamps[0], stamps[-1])
+            nuc.finish()  # a bag that ends inside a freeze still records it
             report.nuc_events = [asdict(e) for e in nuc.events]
             dropped['depth_unmatched'] = assoc.stats.other_unmatched
             dropped['duplicates'] = assoc.stats.duplicates
