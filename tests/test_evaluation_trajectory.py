@@ -161,6 +161,7 @@ def test_ok_share_comes_from_tracking_csv_beside_the_estimate(tmp_path: Path) ->
         ('1 2 3 4 0 0 0\n', 'expected 8 columns'),
         ('1 2 3 nan 0 0 0 1\n', 'NaN'),
         ('2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n', 'stamps must increase'),
+        ('1 0 0 0 0 0 0 1\n1 0 0 5 0 0 0 1\n', 'stamps must increase'),  # two poses, one stamp
         (
             '1700000000000000000 0 0 0 0 0 0 1\n',
             'stamps look like nanoseconds; pass --stamp-scale 1e-9',
@@ -174,6 +175,20 @@ def test_bad_trajectory_files_name_the_file(tmp_path: Path, text: str, message: 
     with pytest.raises(InputError, match=message) as err:
         read_tum(path)
     assert str(path) in str(err.value)
+
+
+def test_lines_repeating_the_previous_one_are_skipped(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # ORB-SLAM3 writes the last line again for the frames after a map reset.
+    path = tmp_path / 'CameraTrajectory.txt'
+    path.write_text(
+        '1 0 0 0 0 0 0 1\n2 1 0 0 0 0 0 1\n2 1 0 0 0 0 0 1\n2 1 0 0 0 0 0 1\n3 2 0 0 0 0 0 1\n'
+    )
+    traj = read_tum(path)
+    np.testing.assert_array_equal(traj.stamps_s, [1, 2, 3])
+    np.testing.assert_array_equal(traj.xyz[:, 0], [0, 1, 2])
+    assert '2 repeated lines' in caplog.text
 
 
 def test_no_overlap_too_few_poses_and_degenerate_sim3_are_input_errors() -> None:

@@ -19,6 +19,7 @@ association by interpolation (poses are matched, never resampled, as in the TUM 
 from __future__ import annotations
 
 import csv
+import logging
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,8 @@ from evo.core.trajectory import PoseTrajectory3D
 from scipy.spatial.transform import Rotation
 
 from thermbench.errors import InputError
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -252,7 +255,9 @@ def read_tum(path: Path, *, stamp_scale: float = 1.0, name: str | None = None) -
     Raises:
         InputError: Unreadable or empty file, a line without eight numbers, NaN or
             infinite values, zero quaternions, stamps that do not increase, or stamps
-            that look like nanoseconds; the message names the file (and line).
+            that look like nanoseconds; the message names the file (and line). A line
+            repeating the previous one exactly (as ORB-SLAM3 writes after a map reset) is
+            skipped with a warning.
 
     """
     path = Path(path)
@@ -298,6 +303,17 @@ def read_tum(path: Path, *, stamp_scale: float = 1.0, name: str | None = None) -
     if np.abs(stamps).max() > _NS_STAMP:
         msg = f'{path}: stamps look like nanoseconds; pass --stamp-scale 1e-9'
         raise InputError(msg)
+    repeated = np.zeros(len(stamps), bool)
+    repeated[1:] = (np.diff(stamps) == 0) & (values[1:, 1:] == values[:-1, 1:]).all(axis=1)
+    if repeated.any():
+        # ORB-SLAM3 writes the same line again for frames after a map reset; a repeat
+        # carries nothing, and a pose at a stamp counts once.
+        log.warning('%s: %d repeated lines (same stamp, same pose) ignored', path, repeated.sum())
+        keep = ~repeated
+        values, stamps = values[keep], stamps[keep]
+        norms = norms[keep]
+        numbers = [n for n, k in zip(numbers, keep, strict=True) if k]
+        rows = [r for r, k in zip(rows, keep, strict=True) if k]
     if len(stamps) > 1 and (step := np.diff(stamps) <= 0).any():
         i = int(np.argmax(step)) + 1
         msg = (
