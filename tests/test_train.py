@@ -1,0 +1,293 @@
+"""The train extra: networks, losses, data, training, resume and the ONNX export contract."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip('torch')
+onnx = pytest.importorskip('onnx')
+ort = pytest.importorskip('onnxruntime')
+
+from thermbench.cli import train as train_cli  # noqa: E402
+from thermbench.errors import InputError, ThermbenchError  # noqa: E402
+from thermbench.train.config import (  # noqa: E402
+    ENCODERS,
+    RECURRENTS,
+    LossWeights,
+    ModelConfig,
+    config_from_dict,
+)
+from thermbench.train.data import (  # noqa: E402
+    Augment,
+    ClipSampler,
+    load_sequence,
+    make_training_sequences,
+    minmax,
+    split_at_gaps,
+)
+from thermbench.train.export import compare_rollout, export_onnx  # noqa: E402
+from thermbench.train.losses import (  # noqa: E402
+    depth_loss,
+    ordering_loss,
+    silog_loss,
+    smoothness_loss,
+    ssim_loss,
+)
+from thermbench.train.models import build_model, count_parameters  # noqa: E402
+from thermbench.train.trainer import evaluate, load_checkpoint, train  # noqa: E402
+
+torch.set_num_threads(1)  # small tensors; a second thread only waits on the first
+SIZE = (64, 48)  # (width, height) of the tiny test sequence
+
+
+@pytest.fixture(scope='module')
+def tiny_sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp('sim')
+    (seq,) = make_training_sequences(
+        out,
+        scenarios=['bright_line'],
+        seeds=[100],
+        duration_s=1.5,
+        thermal_size=SIZE,
+        color_size=(64, 48),
+    )
+    return seq
+
+
+def _tiny_config(seq: Path, out: Path, *, steps: int) -> dict[str, object]:
+    return {
+        'model': {
+            'encoder': 'resnet8',
+            'recurrent': 'reservoir',
+            'width': 0.25,
+            'decoder_width': 0.25,
+            'trn_channels': 4,
+            'height': SIZE[1],
+            'width_px': SIZE[0],
+        },
+        'data': {'sequences': [str(seq)], 'val_sequences': [str(seq)]},
+        'optim': {'batch': 2, 'clip_length': 3, 'steps': steps, 'warmup': 1},
+        'train': {'output': str(out), 'log_every': 1, 'val_every': 2, 'checkpoint_every': 2},
+    }
+
+
+# --- models --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize('encoder', ENCODERS)
+@pytest.mark.parametrize('recurrent', RECURRENTS)
+def test_every_encoder_and_recurrent_block_builds_and_runs(encoder: str, recurrent: str) -> None:
+    cfg = ModelConfig(encoder=encoder, recurrent=recurrent, height=SIZE[1], width_px=SIZE[0])  # type: ignore[arg-type]
+    model = build_model(cfg).eval()
+    states = model.initial_state(2)
+    with torch.no_grad():
+        depth, refined, *new = model(torch.rand(2, 1, SIZE[1], SIZE[0]), *states)
+    assert depth.shape == refined.shape == (2, 1, SIZE[1], SIZE[0])
+    assert float(depth.min()) >= cfg.min_depth
+    assert float(depth.max()) <= cfg.max_depth
+    assert 0.0 <= float(refined.min()) <= float(refined.max()) <= 1.0
+    assert len(new) == len(states) == len(model.state_names)
+    assert all(a.shape == b.shape for a, b in zip(new, states, strict=True))
+
+
+def test_no_trn_drops_the_refined_output() -> None:
+    model = build_model(ModelConfig(trn=False, recurrent='none', height=48, width_px=64))
+    with torch.no_grad():
+        out = model(torch.rand(1, 1, 48, 64))
+    assert len(out) == 1
+
+
+def test_reservoir_recurrent_part_has_about_50k_parameters() -> None:
+    model = build_model(ModelConfig(encoder='efficientnet_b0', recurrent='reservoir'))
+    assert model.rb is not None
+    n = count_parameters(model.rb)
+    assert 40_000 <= n <= 60_000
+    # The reservoir itself is fixed: only the projection and readout train.
+    fixed = model.rb.w_in.numel() + model.rb.w_rec.numel()
+    assert count_parameters(model.rb, trainable_only=True) == n - fixed
+
+
+def test_the_recurrent_state_carries_information_between_frames() -> None:
+    model = build_model(ModelConfig(recurrent='reservoir', height=48, width_px=64)).eval()
+    x = torch.rand(1, 1, 48, 64)
+    with torch.no_grad():
+        first = model(x, *model.initial_state())
+        second = model(x, *first[2:])
+    assert not torch.equal(first[0], second[0])
+
+
+# --- losses --------------------------------------------------------------------------
+
+
+def test_silog_is_zero_for_the_truth_and_sqrt_one_minus_lambda_log_c_for_a_scaled_one() -> None:
+    gt = torch.rand(1, 1, 8, 8) * 5 + 0.5
+    mask = torch.ones_like(gt)
+    assert float(silog_loss(gt, gt, mask)) < 1e-5
+    lam, c = 0.85, 2.0
+    expected = math.sqrt(1 - lam) * math.log(c)
+    assert float(silog_loss(gt * c, gt, mask, lam=lam)) == pytest.approx(expected, rel=1e-4)
+    # with lam = 1 it is scale-invariant indeed
+    assert float(silog_loss(gt * c, gt, mask, lam=1.0)) < 1e-5
+
+
+def test_holes_do_not_count_in_any_loss() -> None:
+    gt = torch.rand(1, 1, 16, 16) * 5 + 0.5
+    gt[..., :4, :] = 0.0  # a hole band
+    pred = gt.clone()
+    pred[..., :4, :] = 1.0
+    other = pred.clone()
+    other[..., :4, :] = 9.0  # differs only inside the hole
+    image = torch.rand(1, 1, 16, 16)
+    w = LossWeights(smoothness=0.0)
+    a, _ = depth_loss(pred, gt, image, w, generator=torch.Generator().manual_seed(0))
+    b, _ = depth_loss(other, gt, image, w, generator=torch.Generator().manual_seed(0))
+    assert float(a) == pytest.approx(float(b), abs=1e-6)
+
+
+def test_ssim_is_zero_for_identical_depth_and_grows_with_distortion() -> None:
+    gt = torch.rand(1, 1, 16, 16) * 5 + 0.5
+    mask = torch.ones_like(gt)
+    assert float(ssim_loss(gt, gt, mask)) < 1e-6
+    noisy = gt + torch.randn_like(gt)
+    assert float(ssim_loss(noisy, gt, mask)) > 0.01
+
+
+def test_ordering_loss_prefers_the_right_order() -> None:
+    gt = torch.linspace(1, 5, 64).reshape(1, 1, 8, 8)
+    mask = torch.ones_like(gt)
+    right = ordering_loss(gt, gt, mask, generator=torch.Generator().manual_seed(0))
+    wrong = ordering_loss(6 - gt, gt, mask, generator=torch.Generator().manual_seed(0))
+    assert float(right) < float(wrong)
+
+
+def test_smoothness_is_zero_for_constant_depth_and_weaker_across_image_edges() -> None:
+    image = torch.zeros(1, 1, 8, 8)
+    assert float(smoothness_loss(torch.full((1, 1, 8, 8), 3.0), image)) == 0.0
+    step = torch.ones(1, 1, 8, 8)
+    step[..., 4:] = 2.0
+    edge = torch.zeros(1, 1, 8, 8)
+    edge[..., 4:] = 1.0  # the image has an edge where the depth steps
+    assert float(smoothness_loss(step, edge)) < float(smoothness_loss(step, image))
+
+
+# --- data ----------------------------------------------------------------------------
+
+
+def test_minmax_maps_each_frame_to_zero_one() -> None:
+    raw = np.stack([np.arange(12, dtype=np.float32).reshape(3, 4) * k + 7000 for k in (1, 5)])
+    out = minmax(raw)
+    assert out.min(axis=(1, 2)).tolist() == [0.0, 0.0]
+    assert out.max(axis=(1, 2)).tolist() == [1.0, 1.0]
+
+
+def test_split_at_gaps_cuts_at_an_ffc_freeze() -> None:
+    t = np.array([0.0, 0.066, 0.133, 0.6, 0.666, 0.733])
+    assert split_at_gaps(t) == [(0, 3), (3, 6)]
+
+
+def test_training_seeds_must_not_be_the_test_seed(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match='held-out'):
+        make_training_sequences(tmp_path, scenarios=['bright_line'], seeds=[0])
+
+
+def test_sequence_clips_are_normalised_and_holes_stay_zero(tiny_sequence: Path) -> None:
+    seq = load_sequence(tiny_sequence)
+    assert seq.size == SIZE
+    assert (seq.depth_m == 0).any()
+    assert float(np.median(seq.depth_m[seq.depth_m > 0])) > 0.3  # metres, not mm
+    sampler = ClipSampler([seq], length=3, augment=Augment(), seed=1)
+    thermal, depth = sampler.batch(2)
+    assert thermal.shape == depth.shape == (2, 3, 1, SIZE[1], SIZE[0])
+    assert float(thermal.min()) == 0.0
+    assert float(thermal.max()) == 1.0
+
+
+# --- config --------------------------------------------------------------------------
+
+
+def test_config_rejects_unknown_keys_and_encoders() -> None:
+    with pytest.raises(InputError, match='unknown keys'):
+        config_from_dict({'optim': {'stpes': 3}})
+    with pytest.raises(InputError, match='encoder'):
+        config_from_dict({'model': {'encoder': 'vgg16'}})
+
+
+def test_missing_torch_is_one_line_naming_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(train_cli.importlib.util, 'find_spec', lambda name: None)
+    with pytest.raises(ThermbenchError, match=r'pip install -e \.\[train\]'):
+        train_cli._need_torch('train')
+
+
+# --- training, resume, export ----------------------------------------------------------
+
+
+def test_train_resume_export_and_onnx_matches_pytorch_over_a_rollout(
+    tiny_sequence: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / 'run'
+    cfg = config_from_dict(_tiny_config(tiny_sequence, out, steps=2))
+    result = train(cfg)
+    assert result.steps == 2
+    assert result.last.is_file()
+    assert result.best.is_file()
+    assert result.val is not None
+    assert math.isfinite(result.val['abs_rel'])
+    with pytest.raises(InputError, match='--resume'):
+        train(cfg)
+    more = config_from_dict(_tiny_config(tiny_sequence, out, steps=4))
+    assert train(more, resume=True).steps == 4
+    assert len((out / 'log.jsonl').read_text().splitlines()) == 4
+
+    model, ckpt = load_checkpoint(result.last)
+    assert ckpt['step'] == 4
+    onnx_path = export_onnx(model, tmp_path / 'm.onnx', config=ckpt['config'])
+    assert not list(tmp_path.glob('*.data'))  # one file, weights inside
+
+    proto = onnx.load(str(onnx_path))
+    meta = {p.key: p.value for p in proto.metadata_props}
+    assert meta['thermbench.input'] == 'minmax'
+    assert meta['thermbench.output'] == 'depth'
+    assert float(meta['thermbench.max_depth']) == 10.0
+    assert float(meta['thermbench.min_depth']) == 0.1
+    assert json.loads(meta['thermbench.config'])['model']['encoder'] == 'resnet8'
+    sess = ort.InferenceSession(str(onnx_path), providers=['CPUExecutionProvider'])
+    ins = {i.name: i.shape for i in sess.get_inputs()}
+    outs = {o.name: o.shape for o in sess.get_outputs()}
+    assert ins['thermal'] == [1, 1, SIZE[1], SIZE[0]]
+    assert outs['depth'] == outs['refined'] == [1, 1, SIZE[1], SIZE[0]]
+    state_in = sorted(n.removeprefix('state_in_') for n in ins if n != 'thermal')
+    state_out = sorted(n.removeprefix('state_out_') for n in outs if n.startswith('state_out_'))
+    assert state_in == state_out == ['lif_r', 'lif_v']
+    for name in state_in:
+        assert ins[f'state_in_{name}'] == outs[f'state_out_{name}']
+
+    seq = load_sequence(tiny_sequence)
+    diff = compare_rollout(model, onnx_path, minmax(seq.raw[:8]))
+    assert diff < 1e-4
+    assert evaluate(model, [seq])[seq.name].images > 0
+
+
+def test_export_cli_without_refined_for_no_trn(tmp_path: Path) -> None:
+    model = build_model(ModelConfig(trn=False, recurrent='convgru', height=48, width_px=64))
+    ckpt = tmp_path / 'c.pt'
+    torch.save({'model_config': model.config.to_dict(), 'model_state': model.state_dict()}, ckpt)
+    args = argparse.Namespace(
+        checkpoint=ckpt, output=tmp_path / 'n.onnx', check_frames=5, fps=False
+    )
+    assert train_cli.run_export(args) == 0
+    sess = ort.InferenceSession(str(tmp_path / 'n.onnx'), providers=['CPUExecutionProvider'])
+    assert [o.name for o in sess.get_outputs()] == ['depth', 'state_out_gru_h']
+
+
+def test_export_cli_refuses_a_missing_checkpoint(tmp_path: Path) -> None:
+    args = argparse.Namespace(
+        checkpoint=tmp_path / 'none.pt', output=tmp_path / 'n.onnx', check_frames=5, fps=False
+    )
+    with pytest.raises(InputError, match='no such checkpoint'):
+        train_cli.run_export(args)

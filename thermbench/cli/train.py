@@ -1,0 +1,116 @@
+"""``thermbench train CONFIG`` and ``thermbench export CHECKPOINT -o MODEL.onnx``.
+
+Both need the optional ``train`` extra (torch). torch is imported only when one of them
+runs, so every other command and ``--help`` work without it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from pathlib import Path
+from typing import Any
+
+from thermbench.errors import InputError, ThermbenchError
+
+_NO_TORCH = (
+    'thermbench {cmd} needs PyTorch: pip install -e .[train] '
+    '(or pip install torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu)'
+)
+
+
+def register(sub: Any) -> None:
+    """Add the ``train`` and ``export`` subcommands."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        'train',
+        help='train a thermal-to-depth network (needs the train extra)',
+        description='Train a T-RefNet + encoder + recurrent block + decoder network on '
+        'sequences converted with --keep-raw --depth sensor (or rendered by the simulator), '
+        'as the TOML CONFIG describes. Writes last.pt, best.pt and log.jsonl to the output '
+        'directory; --resume continues from last.pt.',
+    )
+    p.add_argument('config', metavar='CONFIG', type=Path)
+    p.add_argument('--resume', action='store_true', help='continue from <output>/last.pt')
+    p.add_argument('--steps', type=int, metavar='N', help='override optim.steps')
+    p.add_argument('--output', type=Path, metavar='DIR', help='override train.output')
+    p.add_argument(
+        '--export', type=Path, metavar='MODEL.onnx', help='export the best checkpoint at the end'
+    )
+    p.set_defaults(run=run_train)
+
+    e: argparse.ArgumentParser = sub.add_parser(
+        'export',
+        help='export a training checkpoint to ONNX (needs the train extra)',
+        description='Write a checkpoint of thermbench train as one ONNX file with explicit '
+        'recurrent state (state_in_*/state_out_*) and thermbench metadata, and check it '
+        'against PyTorch over a rollout of frames.',
+    )
+    e.add_argument('checkpoint', metavar='CHECKPOINT', type=Path)
+    e.add_argument('-o', '--output', type=Path, required=True, metavar='MODEL.onnx')
+    e.add_argument(
+        '--check-frames',
+        type=int,
+        default=10,
+        metavar='N',
+        help='frames of the ONNX-vs-PyTorch rollout check (0 skips it; default 10)',
+    )
+    e.add_argument('--fps', action='store_true', help='also time it in onnxruntime (2 threads)')
+    e.set_defaults(run=run_export)
+
+
+def _need_torch(cmd: str) -> None:
+    if importlib.util.find_spec('torch') is None:
+        raise ThermbenchError(_NO_TORCH.format(cmd=cmd))
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Train, then say where the checkpoints are."""
+    from thermbench.train.config import load_config
+
+    overrides: dict[str, dict[str, Any]] = {}
+    if args.steps is not None:
+        overrides['optim'] = {'steps': args.steps}
+    if args.output is not None:
+        overrides['train'] = {'output': str(args.output.resolve())}
+    config = load_config(args.config, overrides)  # validated before torch loads
+    _need_torch('train')
+    from thermbench.train.trainer import train
+
+    result = train(config, resume=args.resume)
+    val = '' if result.val is None else f', best val AbsRel {result.val["abs_rel"]:.4f}'
+    print(f'trained {result.steps} steps in {result.wall_s:.0f} s{val}: {result.best}')
+    if args.export is not None:
+        return _export(result.best, args.export, check_frames=10, fps=False)
+    return 0
+
+
+def run_export(args: argparse.Namespace) -> int:
+    """Export a checkpoint and report the rollout check."""
+    if not args.checkpoint.is_file():
+        msg = f'{args.checkpoint}: no such checkpoint'
+        raise InputError(msg)
+    _need_torch('export')
+    return _export(args.checkpoint, args.output, check_frames=args.check_frames, fps=args.fps)
+
+
+def _export(checkpoint: Path, out: Path, *, check_frames: int, fps: bool) -> int:
+    import numpy as np
+
+    from thermbench.train.export import compare_rollout, export_onnx, measure_fps
+    from thermbench.train.trainer import load_checkpoint
+
+    model, ckpt = load_checkpoint(checkpoint)
+    export_onnx(model, out, config=ckpt.get('config'))
+    line = f'wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {model.config.name})'
+    if check_frames > 0:
+        c = model.config
+        frames = np.random.default_rng(0).random((check_frames, c.height, c.width_px))
+        diff = compare_rollout(model, out, frames.astype(np.float32))
+        if diff > 1e-3:
+            msg = f'{out}: ONNX differs from PyTorch by {diff:.2e} over {check_frames} frames'
+            raise ThermbenchError(msg)
+        line += f'; max |ONNX - PyTorch| over {check_frames} frames {diff:.1e}'
+    if fps:
+        line += f'; {measure_fps(out):.0f} frames/s (onnxruntime, 2 threads)'
+    print(line)
+    return 0
