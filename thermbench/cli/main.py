@@ -19,6 +19,7 @@ from thermbench.cli import (
     run,
     run_slam,
     simulate,
+    train,
     vocab,
 )
 from thermbench.errors import ThermbenchError
@@ -28,7 +29,19 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
-COMMANDS = (simulate, inspect, convert, run_slam, vocab, ate, depth_eval, model, run, regress)
+COMMANDS = (
+    simulate,
+    inspect,
+    convert,
+    run_slam,
+    vocab,
+    ate,
+    depth_eval,
+    model,
+    train,
+    run,
+    regress,
+)
 
 
 class _Parser(argparse.ArgumentParser):
