@@ -1,0 +1,154 @@
+"""Bundle a trained checkpoint: the ONNX file and its model card, scored through onnxruntime.
+
+``bundle`` exports the checkpoint, checks it against PyTorch over a rollout, times it in
+onnxruntime (2 threads, the default CPU budget of the toolkit), scores it on test
+sequences by running the ONNX file itself (state fed back, reset at each time gap) and
+writes ``<name>.onnx`` and ``<name>.md`` side by side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from thermbench.evaluation.depth import DepthMetrics, depth_metrics
+from thermbench.train.data import Sequence, load_sequence, minmax
+from thermbench.train.export import (
+    architecture,
+    compare_rollout,
+    export_onnx,
+    measure_fps,
+)
+from thermbench.train.models import count_parameters
+from thermbench.train.trainer import load_checkpoint
+
+
+@dataclass
+class Bundle:
+    """What ``bundle`` measured.
+
+    Attributes:
+        onnx: The model file.
+        card: The model card.
+        fps: Frames per second in onnxruntime at the model's size, 2 threads.
+        max_diff: Largest |ONNX - PyTorch| over the rollout check.
+        metrics: Per test sequence.
+
+    """
+
+    onnx: Path
+    card: Path
+    fps: float
+    max_diff: float
+    metrics: dict[str, DepthMetrics]
+
+
+def predict_onnx(onnx_path: Path, seq: Sequence, *, threads: int = 2) -> np.ndarray[Any, Any]:
+    """(N, H, W) depth of the ONNX model over ``seq``; the frames must be its size."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    sess = ort.InferenceSession(str(onnx_path), opts, providers=['CPUExecutionProvider'])
+    inputs = {i.name: i.shape for i in sess.get_inputs()}
+    outputs = [o.name for o in sess.get_outputs()]
+    out = np.zeros(seq.depth_m.shape, dtype=np.float32)
+    for a, b in seq.segments:
+        feed = {n: np.zeros(s, np.float32) for n, s in inputs.items() if n != 'thermal'}
+        for i in range(a, b):
+            feed['thermal'] = minmax(seq.raw[i])[None, None]
+            res = dict(zip(outputs, sess.run(outputs, feed), strict=True))
+            out[i] = res['depth'][0, 0]
+            for n in inputs:
+                if n.startswith('state_in_'):
+                    feed[n] = res['state_out_' + n.removeprefix('state_in_')]
+    return out
+
+
+def bundle(
+    checkpoint: Path, name: str, out_dir: Path, *, tests: list[Path], notes: str = ''
+) -> Bundle:
+    """Export ``checkpoint`` as ``out_dir/<name>.onnx`` and write ``<name>.md``."""
+    model, ckpt = load_checkpoint(checkpoint)
+    onnx_path = export_onnx(model, out_dir / f'{name}.onnx', config=ckpt.get('config'))
+    c = model.config
+    seqs = [load_sequence(t) for t in tests]
+    frames = (
+        minmax(seqs[0].raw[:10])
+        if seqs
+        else np.random.default_rng(0).random((10, c.height, c.width_px)).astype(np.float32)
+    )
+    diff = compare_rollout(model, onnx_path, frames)
+    fps = measure_fps(onnx_path, threads=2, frames=50)
+    metrics: dict[str, DepthMetrics] = {}
+    for seq in seqs:
+        pred = predict_onnx(onnx_path, seq)
+        keep = (seq.depth_m > 0).any(axis=(1, 2))
+        metrics[seq.name] = depth_metrics(
+            pred=pred[keep], gt=seq.depth_m[keep], min_depth=c.min_depth, max_depth=c.max_depth
+        )
+    rb = count_parameters(model.rb) if model.rb is not None else 0
+    rows = '\n'.join(
+        f'| {k} | {m.abs_rel:.3f} | {m.rmse:.3f} | {m.a1:.3f} | {m.a2:.3f} | {m.a3:.3f} | '
+        f'{m.temporal if m.temporal is not None else float("nan"):.3f} |'
+        for k, m in metrics.items()
+    )
+    if metrics:
+        mean = {
+            k: float(np.mean([getattr(m, k) for m in metrics.values()]))
+            for k in ('abs_rel', 'rmse', 'a1', 'a2', 'a3')
+        }
+        rows += (
+            f'\n| **mean** | **{mean["abs_rel"]:.3f}** | {mean["rmse"]:.3f} | {mean["a1"]:.3f} '
+            f'| {mean["a2"]:.3f} | {mean["a3"]:.3f} | |'
+        )
+    cfg = ckpt.get('config', {})
+    train_seqs = [Path(p).name for p in ckpt.get('train_sequences', [])]
+    val_seqs = [Path(p).name for p in ckpt.get('val_sequences', [])]
+    optim = cfg.get('optim', {})
+    refined = ', `refined` ([0, 1], the T-RefNet image)' if c.trn else ''
+    card = f"""# {name}
+
+{architecture(model)}.
+
+- Encoder `{c.encoder}` (width {c.width}, depth {c.depth_mult}), recurrent block
+  `{c.recurrent}` ({rb} parameters in the recurrent part), T-RefNet {'on' if c.trn else 'off'},
+  decoder width {c.decoder_width}; {count_parameters(model)} parameters in all,
+  {onnx_path.stat().st_size / 1e6:.1f} MB.
+- Input `thermal` float32 [1,1,{c.height},{c.width_px}]: the raw frame, min-max normalised
+  per frame to [0, 1] (`thermbench.input = minmax`); frames of another size are resized to
+  it. Outputs `depth` (metres, {c.min_depth}-{c.max_depth}){refined}
+  and the recurrent state (`state_out_*`, fed back as `state_in_*`; zeros at a sequence start
+  and after an FFC or a gap).
+
+## Training
+
+- Data: {len(train_seqs)} simulated sequences ({', '.join(train_seqs)}), rendered with
+  `thermbench.sim` at 160x128 thermal, 128x96 RGB-D at 15 Hz, 10 s each, converted with
+  `--keep-raw --depth sensor`; validation on {', '.join(val_seqs) or 'none'}. The test sequences
+  (examples/data, seed 0) were never trained or validated on.
+- {ckpt.get('step')} steps of AdamW (lr {optim.get('lr')}, batch {optim.get('batch')} clips of
+  {optim.get('clip_length')} frames, truncated BPTT within a clip), loss 0.9 SIlog + 0.4 SSIM +
+  0.1 ordering + 0.1 edge-aware smoothness; {float(ckpt.get('wall_s', 0)) / 60:.1f} min on
+  one CPU core (shared with other jobs).
+- Augmentation: gain and offset drift over the clip, a spatial gradient, white noise, flips.
+
+## Metrics on the recorded sequences (examples/data, through onnxruntime)
+
+| sequence | AbsRel | RMSE (m) | a1 | a2 | a3 | temporal (m) |
+|---|---|---|---|---|---|---|
+{rows}
+
+## Speed and export check
+
+- {fps:.0f} frames/s at {c.width_px}x{c.height} in onnxruntime 1.x (CPU, 2 threads, 50 frames
+  after 10 of warm-up, state fed back).
+- Largest |ONNX - PyTorch| over a 10-frame rollout with the state fed back: {diff:.1e}.
+{notes}
+"""
+    card_path = out_dir / f'{name}.md'
+    card_path.write_text(card)
+    return Bundle(onnx_path, card_path, fps, diff, metrics)
