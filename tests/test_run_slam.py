@@ -22,6 +22,7 @@ from evo.tools import file_interface
 
 from thermbench.cli.main import main
 from thermbench.convert import ConvertOptions, convert_bag
+from thermbench.evaluation.trajectory import read_tum
 from thermbench.sim import SimOptions, simulate
 from thermbench.slam.run import run_slam
 
@@ -314,3 +315,24 @@ def test_monocular_mode_runs_and_keeps_keyframe_poses(
         assert (run_dir / 'KeyFrameTrajectory.txt').is_file()
         assert not (run_dir / 'CameraTrajectory.txt').exists()  # ORB-SLAM3 refuses it in mono
         assert 'keyframe poses only' in out
+
+
+def test_a_run_whose_last_map_never_initialises_keeps_its_tracked_poses(
+    small_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Flat frames after frame 70: tracking is lost, the new map never starts, and
+    ORB-SLAM3's savers would segfault; the run keeps the poses it tracked, with a warning."""
+    lost = tmp_path / 'lost'
+    shutil.copytree(small_sequence, lost)
+    for image in sorted((lost / 'rgb').iterdir())[70:]:
+        cv2.imwrite(str(image), np.full((128, 160), 90, np.uint8))
+    assert main(['run-slam', str(lost), '--out', str(tmp_path / 'runs')]) == 0
+    printed = capsys.readouterr().out
+    assert 'could not save its trajectory' in printed
+    run = tmp_path / 'runs' / 'lost' / 'latest' / 'run_01'
+    assert 'could not save its trajectory' in (run / 'run.json').read_text()
+    rmse = ape_rmse(lost / 'groundtruth.txt', run / 'CameraTrajectory.txt')
+    poses = read_tum(run / 'CameraTrajectory.txt')
+    assert 30 <= len(poses.stamps_s) <= 70
+    assert poses.stamps_s[-1] < float(sorted((lost / 'rgb').iterdir())[70].stem)
+    assert rmse < 0.3

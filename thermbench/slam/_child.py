@@ -8,6 +8,12 @@ which the parent points at ``orbslam3.log``.
 Writes into the run directory: ``tracking.csv`` (per frame: stamp, ORB-SLAM3's state,
 tracked map points, milliseconds), the trajectories, and ``child.json`` (what happened).
 Exit codes: 0 done, 3 tracking never initialised (nothing saved), 2 bad input.
+
+When tracking is lost and the new map ORB-SLAM3 starts never initialises, its savers read
+the first keyframe of that empty map and segfault (measured: 5 of 5 runs of bright_line
+with ``--refine percentile``). Then the savers are not called; ``CameraTrajectory.txt``
+holds the poses ORB-SLAM3 returned while tracking the longest map instead, and
+``child.json`` says so (the parent turns it into a warning).
 """
 
 from __future__ import annotations
@@ -21,6 +27,8 @@ from typing import Any
 
 import cv2
 import numpy as np
+
+from thermbench.io.tum import trajectory_text
 
 NEVER_INITIALISED = 3
 
@@ -54,6 +62,9 @@ def main(job_path: str) -> int:
     print(f'[thermbench] ORB-SLAM3 ready in {load_s:.2f} s', flush=True)
     initialised = False
     rows = 0
+    state = ''
+    maps = 0  # a new map starts when tracking falls back to NOT_INITIALIZED
+    poses: list[tuple[int, float, Any]] = []
     with (run_dir / 'tracking.csv').open('w', newline='') as f:
         out = csv.writer(f)
         out.writerow(['stamp', 'state', 'tracked_points', 'ms'])
@@ -74,8 +85,12 @@ def main(job_path: str) -> int:
                 result = slam.track_monocular(image, stamp)
             ms = (time.perf_counter() - t0) * 1000
             points = int(result.num_tracked_points)
-            state = str(result.state.name)
+            previous, state = state, str(result.state.name)
+            if state == 'NOT_INITIALIZED' and previous not in ('', 'NOT_INITIALIZED'):
+                maps += 1
             initialised |= state == 'OK' and points > 0
+            if state == 'OK' and result.pose_wc is not None:
+                poses.append((maps, stamp, np.asarray(result.pose_wc, np.float64)))
             out.writerow([f'{stamp:.6f}', state, points, f'{ms:.2f}'])
             rows += 1
     slam.shutdown()
@@ -84,12 +99,32 @@ def main(job_path: str) -> int:
         # Saving without a single keyframe segfaults ORB-SLAM3: say so instead.
         (run_dir / 'child.json').write_text(json.dumps(status))
         return NEVER_INITIALISED
+    if state == 'NOT_INITIALIZED' and job['mode'] == 'rgbd':
+        # The active map is empty: ORB-SLAM3's savers would segfault (module docstring).
+        status['fallback'] = _write_tracking_poses(run_dir / 'CameraTrajectory.txt', poses)
+        (run_dir / 'child.json').write_text(json.dumps(status))
+        return 0
     slam.save_keyframe_trajectory_tum(str(run_dir / 'KeyFrameTrajectory.txt'))
     if job['mode'] == 'rgbd':
         # ORB-SLAM3 refuses SaveTrajectoryTUM for monocular runs; keyframes only there.
         slam.save_trajectory_tum(str(run_dir / 'CameraTrajectory.txt'))
     (run_dir / 'child.json').write_text(json.dumps(status))
     return 0
+
+
+def _write_tracking_poses(path: Path, poses: list[tuple[int, float, Any]]) -> str:
+    counts: dict[int, int] = {}
+    for m, _, _ in poses:
+        counts[m] = counts.get(m, 0) + 1
+    best = max(counts, key=lambda m: (counts[m], -m))
+    kept = [(t, p) for m, t, p in poses if m == best]
+    path.write_text(trajectory_text([t for t, _ in kept], [p for _, p in kept], header=False))
+    return (
+        f'tracking was lost and the map ORB-SLAM3 started after it never initialised, so '
+        f'ORB-SLAM3 could not save its trajectory; {path.name} holds the poses it returned '
+        f'while tracking (map {best + 1} of {len(counts)}, {len(kept)} frames), not its '
+        'final, optimised trajectory'
+    )
 
 
 if __name__ == '__main__':

@@ -97,6 +97,11 @@ class EmbeddedBackend:
             wall_s=wall,
             tracking=tracking if tracking.is_file() else None,
         )
+        child_status = job.run_dir / 'child.json'
+        if code == 0 and child_status.is_file():
+            fallback = json.loads(child_status.read_text()).get('fallback')
+            if fallback:
+                result.warnings.append(str(fallback))
         if code == 3:
             msg = (
                 f'ORB-SLAM3 never initialised on {job.sequence}: no frame was tracked with '
