@@ -139,3 +139,28 @@ def test_a_suite_with_a_missing_member_is_one_line(
     assert main(['run', str(suite), '--out', str(tmp_path / 'out')]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and 'nothere.toml does not exist' in err
+
+
+def test_a_model_depth_pipeline_reports_depth_metrics(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip('onnx', reason='the dev extra builds the fixture models with onnx')
+    import onnx_fixtures as fx
+
+    model = fx.affine(tmp_path / 'affine.onnx', width=80, height=64, gain=3.0, offset=1.0)
+    pipeline = _write(
+        tmp_path,
+        f'[pipeline]\nname = "modeldepth"\n[input]\nbag = '
+        f'"{ROOT / "examples" / "data" / "bright_line.bag"}"\n'
+        f'[convert]\ndepth = "model"\nmodel = "{model}"\n[slam]\nruns = 1\n',
+    )
+    assert main(['run', str(pipeline), '--out', str(tmp_path / 'out')]) == 0
+    out = tmp_path / 'out' / 'modeldepth'
+    metrics = json.loads((out / 'report.json').read_text())['metrics']
+    # The fixture's depth (3 x + 1 m of the normalised frame) is not the scene's.
+    assert metrics['depth_abs_rel'] > 0.2 and 0 <= metrics['depth_a1'] <= 1
+    assert (
+        f'| predicted depth AbsRel | {metrics["depth_abs_rel"]:.4f} |'
+        in (out / 'report.md').read_text()
+    )
+    assert 'depth' in json.loads((out / 'report.json').read_text())['stages_s']

@@ -31,6 +31,7 @@ from typing import Any
 from thermbench import __version__
 from thermbench.convert import ConvertOptions, convert_bag
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.evaluation.depth import depth_metrics, load_pair
 from thermbench.evaluation.plots import write_figures
 from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.sim import SimOptions, simulate
@@ -390,6 +391,9 @@ def run_pipeline(
             shutil.rmtree(figures)
         figures.mkdir()
         figure_files = write_figures(figures, read_tum(seq / 'groundtruth.txt'), result.runs)
+    if (seq / 'depth_gt').is_dir():
+        with stage('depth'):
+            metrics.update(_depth_metrics(seq, float(conv.get('depth_factor', 5000.0))))
     report_md = _write_report(out, pipe, metrics, figure_files, reused, stages)
     return PipelineResult(
         out_dir=out,
@@ -477,7 +481,7 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
     rule = '|---|' + '---|' * len(names)
     rows = [
         f'| {label} | ' + ' | '.join(_fmt(m.metrics.get(key)) for m in members) + ' |'
-        for key, label in _AXIS_ROWS
+        for key, label in _rows(*(m.metrics for m in members))
     ]
     links = '\n'.join(
         f'- {m.out_dir.name}: [{m.report_md.relative_to(out.parent)}]'
@@ -495,6 +499,20 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
     path = out / 'report.md'
     path.write_text(md)
     return path
+
+
+def _depth_metrics(seq: Path, factor: float) -> dict[str, float | None]:
+    """Predicted depth (``depth/``) against the sensor's (``depth_gt/``), as depth-eval."""
+    pred, gt, _ = load_pair(seq, seq, factor=factor)
+    m = depth_metrics(pred=pred, gt=gt)
+    return {
+        'depth_abs_rel': m.abs_rel,
+        'depth_rmse': m.rmse,
+        'depth_a1': m.a1,
+        'depth_a2': m.a2,
+        'depth_a3': m.a3,
+        'depth_temporal': m.temporal,
+    }
 
 
 class _Stage:
@@ -532,7 +550,7 @@ def _write_report(  # noqa: PLR0917 - private, one caller
             indent=2,
         )
     )
-    rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in _AXIS_ROWS)
+    rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in _rows(metrics))
     pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
     md = (
         f'# {pipe.name}\n\n{pipe.table("pipeline").get("description", "")}\n\n'
@@ -558,6 +576,17 @@ _AXIS_ROWS = [
     ('coverage_median', 'coverage'),
     ('ok_fraction_median', 'frames tracked OK'),
 ]
+_DEPTH_ROWS = [
+    ('depth_abs_rel', 'predicted depth AbsRel'),
+    ('depth_rmse', 'predicted depth RMSE (m)'),
+    ('depth_a1', 'predicted depth a1'),
+]
+
+
+def _rows(*metrics: dict[str, float | None]) -> list[tuple[str, str]]:
+    """The report's metric rows: the depth ones only where depth was predicted."""
+    depth = any(m.get('depth_abs_rel') is not None for m in metrics)
+    return _AXIS_ROWS + (_DEPTH_ROWS if depth else [])
 
 
 def _fmt(value: float | None) -> str:
