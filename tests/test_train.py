@@ -16,6 +16,7 @@ ort = pytest.importorskip('onnxruntime')
 
 from thermbench.cli import train as train_cli  # noqa: E402
 from thermbench.errors import InputError, ThermbenchError  # noqa: E402
+from thermbench.train.card import bundle  # noqa: E402
 from thermbench.train.config import (  # noqa: E402
     ENCODERS,
     RECURRENTS,
@@ -271,6 +272,14 @@ def test_train_resume_export_and_onnx_matches_pytorch_over_a_rollout(
     diff = compare_rollout(model, onnx_path, minmax(seq.raw[:8]))
     assert diff < 1e-4
     assert evaluate(model, [seq])[seq.name].images > 0
+
+    card = bundle(result.last, 'tiny', tmp_path / 'models', tests=[tiny_sequence])
+    assert card.max_diff < 1e-4
+    assert card.fps > 0
+    # The ONNX file scores as the network does.
+    torch_abs_rel = evaluate(model, [seq])[seq.name].abs_rel
+    assert card.metrics[seq.name].abs_rel == pytest.approx(torch_abs_rel, abs=1e-4)
+    assert '| bright_line_s100 |' in card.card.read_text()
 
 
 def test_export_cli_without_refined_for_no_trn(tmp_path: Path) -> None:
