@@ -97,14 +97,21 @@ def baselines(
 
 
 def train_variant(
-    label: str, model: dict[str, Any], *, work: Path, steps: int, threads: int
+    label: str,
+    model: dict[str, Any],
+    *,
+    work: Path,
+    steps: int,
+    threads: int,
+    size: tuple[int, int] = (160, 128),
 ) -> tuple[Path, float]:
     """Train (or reuse) one variant; returns its best checkpoint and training seconds."""
     import torch
 
     from thermbench.train.trainer import train
 
-    out = work / 'runs' / _slug(label)
+    sub = '' if size == (160, 128) else f'{size[0]}x{size[1]}'
+    out = work / 'runs' / sub / _slug(label)
     last = out / 'last.pt'
     if last.exists():
         ckpt = torch.load(last, map_location='cpu', weights_only=False)
@@ -112,7 +119,7 @@ def train_variant(
             return out / 'best.pt', float(ckpt['wall_s'])
     cfg = config_from_dict(
         {
-            'model': model,
+            'model': {**model, 'width_px': size[0], 'height': size[1]},
             'data': {'simulate': {'dir': str(work / 'sim')}},
             'optim': {'steps': steps, 'batch': 4, 'clip_length': 4},
             'train': {
@@ -133,12 +140,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--work', type=Path, required=True, help='cache of data and checkpoints')
     parser.add_argument('--steps', type=int, default=150, help='training steps per variant')
     parser.add_argument('--threads', type=int, default=1, help='torch threads while training')
+    parser.add_argument(
+        '--size', default='160x128', help='model input WxH (frames are resized to it)'
+    )
     parser.add_argument('--only', nargs='*', help='train and show only these labels')
     parser.add_argument('--json', type=Path, help='also write the numbers here')
     args = parser.parse_args(argv)
 
     from thermbench.train.trainer import evaluate, load_checkpoint, training_sequences
 
+    w, h = (int(v) for v in args.size.split('x'))
     tests = test_sequences(args.work)
     cfg = config_from_dict({'data': {'simulate': {'dir': str(args.work / 'sim')}}})
     train_dirs, _ = training_sequences(cfg)
@@ -151,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         t0 = time.perf_counter()
         best, wall = train_variant(
-            label, model, work=args.work, steps=args.steps, threads=args.threads
+            label, model, work=args.work, steps=args.steps, threads=args.threads, size=(w, h)
         )
         net, _ = load_checkpoint(best)
         per = evaluate(net, tests)
@@ -164,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(
         f'Depth on the recorded sequences ({", ".join(TEST)}; mean of the three), '
-        f'{args.steps} steps per variant\n'
+        f'{args.steps} steps per variant at {w}x{h}\n'
     )
     print('| Model | AbsRel | RMSE | a1 | a2 | a3 | per sequence AbsRel | train s |')
     print('|---|---|---|---|---|---|---|---|')
