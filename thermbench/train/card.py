@@ -47,7 +47,13 @@ class Bundle:
 
 
 def predict_onnx(onnx_path: Path, seq: Sequence, *, threads: int = 2) -> np.ndarray[Any, Any]:
-    """(N, H, W) depth of the ONNX model over ``seq``; the frames must be its size."""
+    """(N, H, W) depth of the ONNX model over ``seq``, as thermbench's runner does it.
+
+    Each frame is min-max normalised, resized to the model's input (area), and the
+    inverse depth is resized back to the frame (bilinear); the state is fed back and
+    reset at each time gap.
+    """
+    import cv2
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -55,13 +61,21 @@ def predict_onnx(onnx_path: Path, seq: Sequence, *, threads: int = 2) -> np.ndar
     sess = ort.InferenceSession(str(onnx_path), opts, providers=['CPUExecutionProvider'])
     inputs = {i.name: i.shape for i in sess.get_inputs()}
     outputs = [o.name for o in sess.get_outputs()]
+    model_size = (int(inputs['thermal'][3]), int(inputs['thermal'][2]))
     out = np.zeros(seq.depth_m.shape, dtype=np.float32)
     for a, b in seq.segments:
         feed = {n: np.zeros(s, np.float32) for n, s in inputs.items() if n != 'thermal'}
         for i in range(a, b):
-            feed['thermal'] = minmax(seq.raw[i])[None, None]
+            x = minmax(seq.raw[i])
+            if seq.size != model_size:
+                x = np.asarray(cv2.resize(x, model_size, interpolation=cv2.INTER_AREA), np.float32)
+            feed['thermal'] = np.asarray(x, np.float32)[None, None]
             res = dict(zip(outputs, sess.run(outputs, feed), strict=True))
-            out[i] = res['depth'][0, 0]
+            depth = res['depth'][0, 0]
+            if seq.size != model_size:
+                inv = cv2.resize(1.0 / depth, seq.size, interpolation=cv2.INTER_LINEAR)
+                depth = 1.0 / inv
+            out[i] = depth
             for n in inputs:
                 if n.startswith('state_in_'):
                     feed[n] = res['state_out_' + n.removeprefix('state_in_')]
@@ -76,11 +90,10 @@ def bundle(
     onnx_path = export_onnx(model, out_dir / f'{name}.onnx', config=ckpt.get('config'))
     c = model.config
     seqs = [load_sequence(t) for t in tests]
-    frames = (
-        minmax(seqs[0].raw[:10])
-        if seqs
-        else np.random.default_rng(0).random((10, c.height, c.width_px)).astype(np.float32)
-    )
+    if seqs and seqs[0].size == (c.width_px, c.height):
+        frames = minmax(seqs[0].raw[:10])
+    else:
+        frames = np.random.default_rng(0).random((10, c.height, c.width_px)).astype(np.float32)
     diff = compare_rollout(model, onnx_path, frames)
     fps = measure_fps(onnx_path, threads=2, frames=50)
     metrics: dict[str, DepthMetrics] = {}

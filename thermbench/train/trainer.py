@@ -139,10 +139,11 @@ def predict_sequence(model: DepthNet, seq: Sequence) -> npt.NDArray[np.float32]:
             res = model(x, *states)
             states = list(res[2 if cfg.trn else 1 :])
             depth = res[0]
-            if resize:
-                depth = torch.nn.functional.interpolate(
-                    depth, size=seq.depth_m.shape[1:], mode='bilinear', align_corners=False
+            if resize:  # inverse depth, as thermbench's runner resizes it
+                inv = torch.nn.functional.interpolate(
+                    1.0 / depth, size=seq.depth_m.shape[1:], mode='bilinear', align_corners=False
                 )
+                depth = 1.0 / inv
             out[i] = depth[0, 0].numpy()
     return out
 
