@@ -144,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
         '--size', default='160x128', help='model input WxH (frames are resized to it)'
     )
     parser.add_argument('--only', nargs='*', help='train and show only these labels')
+    parser.add_argument(
+        '--bundled', action='store_true', help='also score thermbench/data/models/*.onnx'
+    )
     parser.add_argument('--json', type=Path, help='also write the numbers here')
     args = parser.parse_args(argv)
 
@@ -172,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
             f'{label}: {wall:.0f} s training, {time.perf_counter() - t0:.0f} s here',
             file=sys.stderr,
         )
+
+    if args.bundled:
+        from thermbench.train.card import predict_onnx
+
+        for onnx_path in sorted((ROOT / 'thermbench' / 'data' / 'models').glob('*.onnx')):
+            label = f'bundled {onnx_path.stem}'
+            rows[label] = [_metrics(predict_onnx(onnx_path, s), s) for s in tests]
 
     print(
         f'Depth on the recorded sequences ({", ".join(TEST)}; mean of the three), '
