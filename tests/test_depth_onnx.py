@@ -247,3 +247,23 @@ def test_model_options_that_cannot_work_are_one_line(
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and needle in err, err
         assert not out.exists() and not out.with_name('seq.partial').exists()
+
+
+def test_refine_model_plus_steps_applies_them_to_the_models_image(
+    ffc_bag: Path, tmp_path: Path
+) -> None:
+    # refined = the normalised frame (fixed 21000..22000 counts), then equalize on it.
+    model = fx.affine(
+        tmp_path / 'affine.onnx',
+        width=160,
+        height=128,
+        metadata={'thermbench.input': 'fixed:21000,22000', 'thermbench.max_depth': '100'},
+    )
+    plain, steps = tmp_path / 'plain', tmp_path / 'steps'
+    for out, spec in ((plain, 'model'), (steps, 'model+equalize')):
+        convert_bag(ffc_bag, out, ConvertOptions(depth='model', model=str(model), refine=spec))
+    name = sorted((plain / 'rgb').iterdir())[10].name
+    before = cv2.imread(str(plain / 'rgb' / name), cv2.IMREAD_UNCHANGED)
+    after = cv2.imread(str(steps / 'rgb' / name), cv2.IMREAD_UNCHANGED)
+    assert not np.array_equal(before, after)
+    np.testing.assert_array_equal(after, cv2.equalizeHist(before))

@@ -82,7 +82,8 @@ class ConvertOptions:
         every: Keep every N-th thermal frame.
         max_dt: Largest thermal-depth stamp difference of a pair (seconds).
         refine: Refiner chain (``thermbench.thermal.refine``), or ``model``: the refined
-            output (T-RefNet) of ``refine_model``, else of ``model``.
+            output (T-RefNet) of ``refine_model``, else of ``model``; ``model+STEPS``
+            applies classical 8-bit steps (``clahe``, ``gaussian``...) after it.
         colormap: Colour-map the refined image (e.g. ``inferno``); None keeps it gray.
         depth: ``sensor`` (re-projected RGB-D depth), ``model`` (predicted from thermal by
             ``model``; sensor depth, when the bag has it, goes to ``depth_gt/``) or ``none``.
@@ -164,7 +165,11 @@ def convert_bag(
     opts = options or ConvertOptions()
     _check_options(opts)
     started = time.perf_counter()
-    refiner = None if opts.refine == MODEL else parse_refiner(opts.refine)
+    model_refine, _, after_spec = opts.refine.partition('+')
+    uses_model = model_refine == MODEL
+    refiner = None if uses_model else parse_refiner(opts.refine)
+    # model+STEPS: classical 8-bit steps (e.g. clahe) after the model's refined image.
+    after = parse_refiner(after_spec) if uses_model and after_spec else None
     if opts.colormap:
         apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)  # fail before reading
     thermal = opts.image == 'thermal'
@@ -281,7 +286,7 @@ def convert_bag(
                         status = nuc.update(raw, t)
                         if status.event is not None:
                             # The offset jumped: re-acquire the range, forget the state.
-                            for stateful in (refiner, depth_model, refine_model):
+                            for stateful in (refiner, after, depth_model, refine_model):
                                 if stateful is not None:
                                     stateful.reset()
                         if status.frozen:
@@ -304,6 +309,8 @@ def convert_bag(
                             refined = refine_model.step(raw, t).refined
                             assert refined is not None  # checked in _models
                             gray = refined
+                        if after is not None:
+                            gray = after(gray)
                         image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
                         emit(assoc.push_master(t, _Frame(raw, image, predicted)))
                     else:
@@ -357,7 +364,7 @@ class _Frame:
 
 def _models(opts: ConvertOptions, cam: Intrinsics) -> tuple[DepthModel | None, DepthModel | None]:
     """The depth model and a separate refinement model, as the options ask."""
-    wants_refined = opts.refine == MODEL
+    wants_refined = opts.refine.partition('+')[0] == MODEL
     kwargs: dict[str, Any] = {
         'frame_size': (cam.width, cam.height),
         'provider': opts.model_provider,

@@ -531,6 +531,20 @@ class Clahe(_Filter8):
         return _u8(self._clahe.apply(image))
 
 
+class Equalize(_Filter8):
+    """Global histogram equalisation (OpenCV's ``equalizeHist``).
+
+    Spreads an 8-bit image that uses a narrow part of the range, such as T-RefNet's
+    output (``--refine model+equalize+clahe``), over all 256 levels.
+    """
+
+    name = 'equalize'
+    description = 'global histogram equalisation (RAW16 input: percentile stretch first)'
+
+    def filter(self, image: Image8) -> Image8:
+        return _u8(cv2.equalizeHist(image))
+
+
 class Gaussian(_Filter8):
     """Gaussian blur (suppresses temporal noise before feature extraction)."""
 
@@ -599,7 +613,17 @@ class RefinerChain(Refiner):
 
 _METHODS: dict[str, type[Refiner]] = {
     cls.name: cls
-    for cls in (Temporal, MinMax, Percentile, Fixed, Rearrange, Clahe, Gaussian, Bilateral)
+    for cls in (
+        Temporal,
+        MinMax,
+        Percentile,
+        Fixed,
+        Rearrange,
+        Clahe,
+        Equalize,
+        Gaussian,
+        Bilateral,
+    )
 }
 
 #: Every method a spec may name, with one line for ``--help``.
@@ -697,6 +721,7 @@ __all__ = [
     'REFINE_METHODS',
     'Bilateral',
     'Clahe',
+    'Equalize',
     'Fixed',
     'Frame',
     'Gaussian',
