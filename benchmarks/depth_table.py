@@ -11,9 +11,12 @@ prints AbsRel, RMSE, a1, a2, a3 averaged over the three sequences, with the trai
 time of each variant. Two baselines need no learning: the mean training depth, and a
 plane fit d = a + b u + c v to all training depth (the same map for every frame).
 
-Time: rendering the training data takes about 4 min once; each variant trains at roughly
-1-2 s per step on one core (batch 4, clips of 4 frames at 160x128), so --steps 150 costs
-3-5 min per variant and about 35 min for the eight.
+Time (measured on 2 shared cores at a load of 3-6, one torch thread per run): rendering
+the training data takes about 4 min once. At 160x128 a step (batch 4, clips of 4 frames)
+costs 1.5-3 s, so --steps 100 took 134-235 s of training per variant plus 1-3 min of
+evaluation, about 40 min for the eight. At --size 80x64 a step is about four times
+cheaper: --steps 400 took 178-362 s per variant, about 45 min for the eight.
+--bundled adds the bundled ONNX models (scored through onnxruntime) and takes a minute.
 """
 
 from __future__ import annotations
