@@ -18,7 +18,9 @@ def register(sub: Any) -> None:
     kinds = parent.add_subparsers(
         dest='kind', metavar='KIND', required=True, parser_class=type(parent)
     )
+    # argparse formats help with %: a literal one ("1-99 %") must be doubled.
     methods = '; '.join(f'{name}: {text}' for name, text in REFINE_METHODS.items())
+    methods = methods.replace('%', '%%')
     p: argparse.ArgumentParser = kinds.add_parser(
         'bag',
         help='a ROS1 .bag, ROS2 bag directory or .db3, or .mcap',
