@@ -127,14 +127,15 @@ def test_the_recurrent_state_carries_information_between_frames() -> None:
 
 
 def test_silog_is_zero_for_the_truth_and_sqrt_one_minus_lambda_log_c_for_a_scaled_one() -> None:
-    gt = torch.rand(1, 1, 8, 8) * 5 + 0.5
+    gt = torch.rand(1, 1, 8, 8, generator=torch.Generator().manual_seed(0)) * 5 + 0.5
     mask = torch.ones_like(gt)
     assert float(silog_loss(gt, gt, mask)) < 1e-5
     lam, c = 0.85, 2.0
     expected = math.sqrt(1 - lam) * math.log(c)
     assert float(silog_loss(gt * c, gt, mask, lam=lam)) == pytest.approx(expected, rel=1e-4)
-    # with lam = 1 it is scale-invariant indeed
-    assert float(silog_loss(gt * c, gt, mask, lam=1.0)) < 1e-5
+    # with lam = 1 it is scale-invariant indeed, up to float32 rounding: the variance of a
+    # constant log ratio (0.69) cancels to ~1e-8 and its square root leaves ~1e-4
+    assert float(silog_loss(gt * c, gt, mask, lam=1.0)) < 1e-3
 
 
 def test_holes_do_not_count_in_any_loss() -> None:
