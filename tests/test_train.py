@@ -44,6 +44,14 @@ from thermbench.train.models import build_model, count_parameters  # noqa: E402
 from thermbench.train.trainer import evaluate, load_checkpoint, train  # noqa: E402
 
 torch.set_num_threads(1)  # small tensors; a second thread only waits on the first
+
+
+@pytest.fixture(autouse=True)
+def _seeded() -> None:
+    """Every test draws the same random tensors, run alone or in the suite."""
+    torch.manual_seed(0)
+
+
 SIZE = (64, 48)  # (width, height) of the tiny test sequence
 
 
