@@ -16,27 +16,17 @@ import argparse
 import resource
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 
-from thermbench.depth.onnx import MODELS_DIR, DepthModel, check_model
+from thermbench.depth.onnx import MODELS_DIR, DepthModel, check_model, time_steps
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _time(path: Path, size: tuple[int, int], frames: int, threads: int) -> tuple[float, float]:
-    model = DepthModel(path, frame_size=size, threads=threads)
-    rng = np.random.default_rng(0)
-    base = 21000 + 300 * np.linspace(0, 1, size[0])[np.newaxis, :] * np.ones((size[1], 1))
-    times = []
-    for i in range(frames + 5):
-        raw = (base + rng.normal(0, 3, base.shape)).astype(np.uint16)
-        start = time.perf_counter()
-        model.step(raw)
-        if i >= 5:
-            times.append((time.perf_counter() - start) * 1e3)
+    times = time_steps(DepthModel(path, frame_size=size, threads=threads), frames=frames)
     return float(np.median(times)), float(np.percentile(times, 90))
 
 

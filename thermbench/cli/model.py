@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import time
 from typing import Any
 
 import numpy as np
 
-from thermbench.depth.onnx import MODELS_DIR, DepthModel, check_model, describe, resolve_model
+from thermbench.depth.onnx import (
+    MODELS_DIR,
+    DepthModel,
+    check_model,
+    describe,
+    resolve_model,
+    time_steps,
+)
 from thermbench.errors import InputError
 
 
@@ -72,17 +78,7 @@ def run_bench(args: argparse.Namespace) -> int:
     else:
         size = contract.size or (320, 256)
     model = DepthModel(path, frame_size=size, provider=args.provider, threads=args.threads)
-    rng = np.random.default_rng(0)
-    # Boson-like raw frames: a level near 21,000 counts, a gradient and noise.
-    base = 21000 + 300 * np.linspace(0, 1, size[0])[np.newaxis, :] * np.ones((size[1], 1))
-    times = []
-    for i in range(args.warmup + args.frames):
-        raw = (base + rng.normal(0, 3, base.shape)).astype(np.uint16)
-        start = time.perf_counter()
-        model.step(raw)
-        if i >= args.warmup:
-            times.append(time.perf_counter() - start)
-    ms = np.array(times) * 1e3
+    ms = time_steps(model, frames=args.frames, warmup=args.warmup)
     head = ['model', 'frame', 'model size', 'threads', 'ms/frame', 'p90 ms', 'frames/s']
     row = [
         path.name,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -605,6 +606,26 @@ class DepthModel:
                 cv2.resize(values, self.frame_size, interpolation=cv2.INTER_LINEAR), np.float32
             )
         return np.asarray(np.clip(np.rint(values * 255.0), 0, 255), np.uint8)
+
+
+def time_steps(model: DepthModel, *, frames: int, warmup: int = 5) -> npt.NDArray[np.float64]:
+    """Milliseconds of each of ``frames`` steps (after ``warmup``), on Boson-like raw frames.
+
+    The frames are synthetic: a level near 21,000 counts, a gradient and noise, at the
+    model's camera size; the state is carried as in ``convert``.
+    """
+
+    width, height = model.frame_size
+    rng = np.random.default_rng(0)
+    base = 21000 + 300 * np.linspace(0, 1, width)[np.newaxis, :] * np.ones((height, 1))
+    times = []
+    for i in range(warmup + frames):
+        raw = (base + rng.normal(0, 3, base.shape)).astype(np.uint16)
+        start = time.perf_counter()
+        model.step(raw)
+        if i >= warmup:
+            times.append((time.perf_counter() - start) * 1e3)
+    return np.asarray(times, np.float64)
 
 
 def describe(contract: ModelContract) -> str:
