@@ -40,7 +40,7 @@ from thermbench.train.losses import (  # noqa: E402
     smoothness_loss,
     ssim_loss,
 )
-from thermbench.train.models import build_model, count_parameters  # noqa: E402
+from thermbench.train.models import TRefNet, build_model, count_parameters  # noqa: E402
 from thermbench.train.trainer import evaluate, load_checkpoint, train  # noqa: E402
 
 torch.set_num_threads(1)  # small tensors; a second thread only waits on the first
@@ -110,6 +110,54 @@ def test_no_trn_drops_the_refined_output() -> None:
     with torch.no_grad():
         out = model(torch.rand(1, 1, 48, 64))
     assert len(out) == 1
+
+
+def _room_with_a_hot_object() -> torch.Tensor:
+    """A (1, 1, 48, 64) min-max frame: a textured room in 4 % of the range, a hot block."""
+    g = torch.Generator().manual_seed(3)
+    frame = 0.02 + 0.04 * torch.rand(1, 1, 48, 64, generator=g)
+    frame[..., 10:20, 40:56] = 1.0
+    return frame
+
+
+def test_trefnet_equalisation_spreads_a_narrow_room_over_the_grey_scale() -> None:
+    frame = _room_with_a_hot_object()
+    plain, equalised = TRefNet(4), TRefNet(4, bins=256)
+    with torch.no_grad():
+        a, b = plain(frame), equalised(frame)
+    room = torch.ones_like(frame, dtype=torch.bool)
+    room[..., 10:20, 40:56] = False
+    # The sigmoid stretch leaves the room a few grey levels; equalisation gives it most of
+    # the scale (as cv2.equalizeHist would) and keeps the hot block the brightest.
+    assert float(a[room].std()) * 255 < 2.0
+    assert float(b[room].std()) * 255 > 40.0
+    assert float(b[~room].min()) >= float(b[room].max())
+    assert 0.0 <= float(b.min()) <= float(b.max()) <= 1.0
+    # A monotonic tone curve: brighter input is never darker output.
+    order = torch.argsort(frame.flatten())
+    assert bool((torch.diff(b.flatten()[order]) >= -1e-6).all())
+
+
+def test_trefnet_equalisation_is_differentiable_and_caps_its_gain() -> None:
+    frame = _room_with_a_hot_object().requires_grad_(True)
+    net = TRefNet(4, bins=64)
+    net(frame).sum().backward()  # type: ignore[no-untyped-call]
+    assert frame.grad is not None
+    assert float(frame.grad.abs().sum()) > 0
+    grads = [p.grad for p in net.parameters()]
+    assert all(g is not None for g in grads)
+    capped = TRefNet(4, bins=256, max_gain=2.0)
+    with torch.no_grad():
+        out = capped(frame.detach())
+    # A slope of at most 2: the room's 4 % of the input range gets at most 8 % of the output.
+    room = out[..., 30:, :20]
+    assert float(room.max() - room.min()) <= 2.0 * 0.04 + 0.02
+
+
+def test_config_rejects_too_few_equalisation_bins() -> None:
+    with pytest.raises(InputError, match='trn_bins'):
+        config_from_dict({'model': {'trn_bins': 2}})
+    assert config_from_dict({'model': {'trn_bins': 0}}).model.trn_bins == 0
 
 
 def test_reservoir_recurrent_part_has_about_50k_parameters() -> None:
@@ -291,6 +339,51 @@ def test_train_resume_export_and_onnx_matches_pytorch_over_a_rollout(
     assert '| bright_line_s100 |' in card.card.read_text()
 
 
+def test_init_starts_from_a_checkpoint_and_refuses_another_network(
+    tiny_sequence: Path, tmp_path: Path
+) -> None:
+    base = train(config_from_dict(_tiny_config(tiny_sequence, tmp_path / 'base', steps=2)))
+    # The equalisation stage has no parameters: a network trained without it fine-tunes
+    # with it (how the bundled default was made).
+    tuned = _tiny_config(tiny_sequence, tmp_path / 'tuned', steps=1)
+    tuned['model']['trn_bins'] = 32  # type: ignore[index]
+    tuned['optim']['lr'] = 0.0  # type: ignore[index]
+    tuned['optim']['warmup'] = 0  # type: ignore[index]
+    tuned['train']['init'] = str(base.best)  # type: ignore[index]
+    result = train(config_from_dict(tuned))
+    before, _ = load_checkpoint(base.best)
+    after, ckpt = load_checkpoint(result.last)
+    assert ckpt['init'] == str(base.best)
+    assert after.config.trn_bins == 32
+    # lr 0: the weights are the base's (BatchNorm's running statistics still move).
+    after_params = dict(after.named_parameters())
+    for name, a in before.named_parameters():
+        assert torch.equal(a, after_params[name]), name
+    other = _tiny_config(tiny_sequence, tmp_path / 'other', steps=1)
+    other['model']['encoder'] = 'mobilenet'  # type: ignore[index]
+    other['train']['init'] = str(base.best)  # type: ignore[index]
+    with pytest.raises(InputError, match='does not match'):
+        train(config_from_dict(other))
+
+
+def test_an_equalising_model_exports_and_matches_pytorch(tmp_path: Path) -> None:
+    cfg = ModelConfig(
+        encoder='resnet8',
+        recurrent='convgru',
+        width=0.25,
+        decoder_width=0.25,
+        trn_channels=4,
+        trn_bins=64,
+        height=48,
+        width_px=64,
+        gru_channels=8,
+    )
+    model = build_model(cfg).eval()
+    path = export_onnx(model, tmp_path / 'eq.onnx')
+    frames = minmax(np.random.default_rng(1).random((5, 48, 64)).astype(np.float32) ** 4)
+    assert compare_rollout(model, path, frames) < 1e-4
+
+
 def test_export_cli_without_refined_for_no_trn(tmp_path: Path) -> None:
     model = build_model(ModelConfig(trn=False, recurrent='convgru', height=48, width_px=64))
     ckpt = tmp_path / 'c.pt'
@@ -309,3 +402,16 @@ def test_export_cli_refuses_a_missing_checkpoint(tmp_path: Path) -> None:
     )
     with pytest.raises(InputError, match='no such checkpoint'):
         train_cli.run_export(args)
+
+
+def test_train_cli_refuses_a_missing_init_checkpoint(tmp_path: Path) -> None:
+    args = argparse.Namespace(
+        config=tmp_path / 'c.toml',
+        resume=False,
+        steps=None,
+        output=None,
+        export=None,
+        init=tmp_path / 'none.pt',
+    )
+    with pytest.raises(InputError, match=r'none\.pt: no such checkpoint \(--init\)'):
+        train_cli.run_train(args)

@@ -34,6 +34,12 @@ def register(sub: Any) -> None:
     p.add_argument('--steps', type=int, metavar='N', help='override optim.steps')
     p.add_argument('--output', type=Path, metavar='DIR', help='override train.output')
     p.add_argument(
+        '--init',
+        type=Path,
+        metavar='CHECKPOINT',
+        help='start from these weights (fine-tuning; override train.init)',
+    )
+    p.add_argument(
         '--export', type=Path, metavar='MODEL.onnx', help='export the best checkpoint at the end'
     )
     p.set_defaults(run=run_train)
@@ -70,8 +76,16 @@ def run_train(args: argparse.Namespace) -> int:
     overrides: dict[str, dict[str, Any]] = {}
     if args.steps is not None:
         overrides['optim'] = {'steps': args.steps}
+    train_over: dict[str, Any] = {}
     if args.output is not None:
-        overrides['train'] = {'output': str(args.output.resolve())}
+        train_over['output'] = str(args.output.resolve())
+    if args.init is not None:
+        if not args.init.is_file():
+            msg = f'{args.init}: no such checkpoint (--init)'
+            raise InputError(msg)
+        train_over['init'] = str(args.init.resolve())
+    if train_over:
+        overrides['train'] = train_over
     config = load_config(args.config, overrides)  # validated before torch loads
     _need_torch('train')
     from thermbench.train.trainer import train

@@ -123,12 +123,20 @@ def bundle(
     val_seqs = [Path(p).name for p in ckpt.get('val_sequences', [])]
     optim = cfg.get('optim', {})
     refined = ', `refined` ([0, 1], the T-RefNet image)' if c.trn else ''
+    trn = 'on' if c.trn else 'off'
+    if c.trn and c.trn_bins:
+        trn += (
+            f' (ending in a differentiable equalisation: {c.trn_bins} bins, plateau '
+            f'{c.trn_plateau}, gain at most {c.trn_max_gain})'
+        )
+    init = ckpt.get('init') or ''
+    start = f'Started from the weights of `{init}` (fine-tuning), then ' if init else ''
     card = f"""# {name}
 
 {architecture(model)}.
 
 - Encoder `{c.encoder}` (width {c.width}, depth {c.depth_mult}), recurrent block
-  `{c.recurrent}` ({rb} parameters in the recurrent part), T-RefNet {'on' if c.trn else 'off'},
+  `{c.recurrent}` ({rb} parameters in the recurrent part), T-RefNet {trn},
   decoder width {c.decoder_width}; {count_parameters(model)} parameters in all,
   {onnx_path.stat().st_size / 1e6:.1f} MB.
 - Input `thermal` float32 [1,1,{c.height},{c.width_px}]: the raw frame, min-max normalised
@@ -143,10 +151,10 @@ def bundle(
   `thermbench.sim` at 160x128 thermal, 128x96 RGB-D at 15 Hz, 10 s each, converted with
   `--keep-raw --depth sensor`; validation on {', '.join(val_seqs) or 'none'}. The test sequences
   (examples/data, seed 0) were never trained or validated on.
-- {ckpt.get('step')} steps of AdamW (lr {optim.get('lr')}, batch {optim.get('batch')} clips of
-  {optim.get('clip_length')} frames, truncated BPTT within a clip), loss 0.9 SIlog + 0.4 SSIM +
-  0.1 ordering + 0.1 edge-aware smoothness; {float(ckpt.get('wall_s', 0)) / 60:.1f} min on
-  one CPU core (shared with other jobs).
+- {start}{ckpt.get('step')} steps of AdamW (lr {optim.get('lr')}, batch {optim.get('batch')}
+  clips of {optim.get('clip_length')} frames, truncated BPTT within a clip), loss 0.9 SIlog +
+  0.4 SSIM + 0.1 ordering + 0.1 edge-aware smoothness; {float(ckpt.get('wall_s', 0)) / 60:.1f}
+  min on one CPU core (shared with other jobs).
 - Augmentation: gain and offset drift over the clip, a spatial gradient, white noise, flips.
 
 ## Metrics on the recorded sequences (examples/data, through onnxruntime)

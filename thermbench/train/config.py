@@ -45,6 +45,10 @@ class ModelConfig:
         depth_mult: Block-repeat multiplier of the EfficientNet and MobileNet stages.
         decoder_width: Channel multiplier of the decoder.
         trn_channels: T-RefNet's hidden channels.
+        trn_bins: Bins of T-RefNet's equalisation stage (0: none, the sigmoid output as is).
+        trn_plateau: Its histogram clip, times the height of the bin the average pixel
+            sits in.
+        trn_max_gain: Its steepest slope (output range per unit of input range).
         gru_channels: ConvGRU hidden channels (0 = the bottleneck's channels).
         reservoir_neurons: LIF neurons per bottleneck position.
         reservoir_latent: Channels of the latent projection into the reservoir.
@@ -63,6 +67,9 @@ class ModelConfig:
     depth_mult: float = 0.5
     decoder_width: float = 0.5
     trn_channels: int = 8
+    trn_bins: int = 0
+    trn_plateau: float = 8.0
+    trn_max_gain: float = 256.0
     gru_channels: int = 64
     reservoir_neurons: int = 32
     reservoir_latent: int = 32
@@ -188,6 +195,9 @@ class RunConfig:
         log_every: Steps between progress lines.
         checkpoint_every: Steps between checkpoints (last.pt).
         val_every: Steps between validations (best.pt keeps the best val AbsRel).
+        init: A checkpoint whose weights the run starts from (fine-tuning; a fresh
+            optimiser and schedule); '' starts from random weights. Its network must have
+            the same parameters, which parameter-free settings (``trn_bins``) may differ in.
 
     """
 
@@ -197,6 +207,7 @@ class RunConfig:
     log_every: int = 20
     checkpoint_every: int = 100
     val_every: int = 200
+    init: str = ''
 
 
 @dataclass(frozen=True)
@@ -251,6 +262,12 @@ def config_from_dict(data: dict[str, Any], *, base: Path = Path()) -> TrainConfi
         raise InputError(msg)
     if model.recurrent not in RECURRENTS:
         msg = f'[model] recurrent {model.recurrent!r}: use one of {", ".join(RECURRENTS)}'
+        raise InputError(msg)
+    if model.trn_bins and not (model.trn_bins >= 4 and model.trn_plateau > 0 < model.trn_max_gain):
+        msg = (
+            f'[model] trn_bins {model.trn_bins}, trn_plateau {model.trn_plateau}, trn_max_gain '
+            f'{model.trn_max_gain}: use at least 4 bins (or 0: off) and positive plateau and gain'
+        )
         raise InputError(msg)
     d = dict(data.get('data', {}))
     sim = d.pop('simulate', None)

@@ -2,8 +2,9 @@
 
 ``build_model(ModelConfig(...))`` makes every combination the paper evaluates:
 
-- T-RefNet (``trn``): a small residual conv refiner of the min-max normalised raw frame;
-  its sigmoid output in [0, 1] feeds the encoder and is the 8-bit image ORB-SLAM3 sees.
+- T-RefNet (``trn``): a small residual conv refiner of the min-max normalised raw frame,
+  optionally ending in a differentiable histogram equalisation (``trn_bins``); its output
+  in [0, 1] feeds the encoder and is the 8-bit image ORB-SLAM3 sees.
 - Encoders with a width multiplier (reduced widths keep them fast on a CPU):
   ``efficientnet_b0`` (MBConv with squeeze-excitation, SiLU), ``mobilenet`` (MobileNetV2
   inverted residuals, ReLU6) and ``resnet8`` (a stem and three basic blocks).
@@ -52,9 +53,23 @@ class TRefNet(nn.Module):
 
     The last layer starts at zero, so an untrained T-RefNet is a fixed sigmoid contrast
     stretch of its input; training adds the learnt denoising and edge enhancement.
+
+    With ``bins`` it ends in a differentiable equalisation (no parameters): the
+    histogram of the refined frame (``bins`` triangular bins over a 4x4-pooled copy) is
+    clipped at ``plateau`` times the height of the bin the average pixel sits in,
+    accumulated into a tone curve, its slope capped at ``max_gain``, and applied by
+    linear interpolation. A room at nearly one temperature beside a few hot objects
+    then spans the grey scale instead of a few levels of it, as ORB's FAST threshold
+    needs (measured: the sigmoid output alone never initialises ORB-SLAM3 on
+    dark_circle). Per frame, like the classical ``equalize`` refiner; trained through
+    the depth loss, the convolutions choose what is stretched.
     """
 
-    def __init__(self, channels: int) -> None:
+    centres: Tensor
+
+    def __init__(
+        self, channels: int, *, bins: int = 0, plateau: float = 8.0, max_gain: float = 256.0
+    ) -> None:
         super().__init__()
         self.body = nn.Sequential(
             nn.Conv2d(1, channels, 3, 1, 1),
@@ -67,9 +82,39 @@ class TRefNet(nn.Module):
         assert isinstance(last, nn.Conv2d)
         nn.init.zeros_(last.weight)
         nn.init.zeros_(last.bias)  # type: ignore[arg-type]
+        self.bins = bins
+        self.plateau = plateau
+        self.max_gain = max_gain
+        self.register_buffer(
+            'centres', torch.linspace(0.0, 1.0, max(bins, 2)).reshape(1, -1, 1, 1), persistent=False
+        )
 
     def forward(self, x: Tensor) -> Tensor:
-        return torch.sigmoid(6.0 * (x - 0.5) + self.body(x))
+        y = torch.sigmoid(6.0 * (x - 0.5) + self.body(x))
+        return self.equalise(y) if self.bins else y
+
+    def equalise(self, y: Tensor) -> Tensor:
+        """The equalised (B, 1, H, W) image in [0, 1]; see the class docstring."""
+        k = self.bins - 1
+        small = F.avg_pool2d(y, 4, ceil_mode=True)
+        weights = F.relu(1.0 - (small - self.centres).abs() * k)  # (B, bins, h, w)
+        hist = weights.mean(dim=(2, 3))  # (B, bins), sums to 1
+        limit = self.plateau * (hist * hist).sum(1, keepdim=True) / hist.sum(1, keepdim=True)
+        clipped = torch.minimum(hist, limit)
+        cum = torch.cumsum(clipped, 1)
+        kept = cum[:, -1:]
+        # Equalisation gives bin b a slope of k * b / kept; a larger denominator caps it,
+        # and the curve stays centred on mid-grey.
+        denom = torch.maximum(kept, k * clipped.amax(1, keepdim=True) / self.max_gain)
+        curve = (cum - 0.5 * clipped) / denom + 0.5 * (1.0 - kept / denom)
+        pos = (y * k).clamp(0.0, float(k)).flatten(1)
+        lo = torch.floor(pos).clamp(max=k - 1)
+        frac = pos - lo
+        index = lo.long()
+        at_lo = torch.gather(curve, 1, index)
+        at_hi = torch.gather(curve, 1, index + 1)
+        out = at_lo + (at_hi - at_lo) * frac
+        return out.reshape(y.shape).clamp(0.0, 1.0)
 
 
 class _SqueezeExcite(nn.Module):
@@ -307,7 +352,16 @@ class DepthNet(nn.Module):
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
         self.config = config
-        self.trnet = TRefNet(config.trn_channels) if config.trn else None
+        self.trnet = (
+            TRefNet(
+                config.trn_channels,
+                bins=config.trn_bins,
+                plateau=config.trn_plateau,
+                max_gain=config.trn_max_gain,
+            )
+            if config.trn
+            else None
+        )
         enc: nn.Module
         if config.encoder == 'resnet8':
             enc = _ResNet8(width=config.width)

@@ -123,6 +123,22 @@ def load_checkpoint(path: Path) -> tuple[DepthNet, dict[str, Any]]:
     return model, ckpt
 
 
+def _init_from(model: DepthNet, path: Path) -> None:
+    """Load the weights of checkpoint ``path`` into ``model`` (``[train] init``).
+
+    Raises:
+        InputError: Not a checkpoint, or one of a network with other parameters.
+
+    """
+    _, ckpt = load_checkpoint(path)
+    try:
+        model.load_state_dict(ckpt['model_state'])
+    except RuntimeError as err:
+        first = str(err).splitlines()[1].strip() if '\n' in str(err) else str(err)
+        msg = f'[train] init {path}: its network does not match [model] ({first})'
+        raise InputError(msg) from None
+
+
 @torch.no_grad()
 def predict_sequence(model: DepthNet, seq: Sequence) -> npt.NDArray[np.float32]:
     """(N, H, W) depth for every frame, state reset at each time gap."""
@@ -219,6 +235,8 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
         seed=config.train.seed,
     )
     model = build_model(mc)
+    if config.train.init and not (resume and last.exists()):
+        _init_from(model, config.path(config.train.init))
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.AdamW(params, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
     step, wall, best_abs_rel = 0, 0.0, math.inf
@@ -244,6 +262,7 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
             'wall_s': wall,
             'best_abs_rel': best_abs_rel,
             'config': config.to_dict(),
+            'init': config.train.init,
             'train_sequences': [str(d) for d in train_dirs],
             'val_sequences': [str(d) for d in val_dirs],
         }
