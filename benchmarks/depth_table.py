@@ -47,6 +47,11 @@ VARIANTS: list[tuple[str, dict[str, Any]]] = [
     ('MobileNet+RC', {'encoder': 'mobilenet', 'recurrent': 'reservoir'}),
     ('Eff-B0+GRU', {'encoder': 'efficientnet_b0', 'recurrent': 'convgru'}),
     ('Eff-B0+RC', {'encoder': 'efficientnet_b0', 'recurrent': 'reservoir'}),
+    # T-RefNet ending in its equalisation stage (the bundled default's network).
+    (
+        'Eff-B0+RC eq',
+        {'encoder': 'efficientnet_b0', 'recurrent': 'reservoir', 'trn_bins': 256},
+    ),
     ('Eff-B0 noRB', {'encoder': 'efficientnet_b0', 'recurrent': 'none'}),
     ('Eff-B0+GRU noTRN', {'encoder': 'efficientnet_b0', 'recurrent': 'convgru', 'trn': False}),
 ]

@@ -344,7 +344,7 @@ def test_init_starts_from_a_checkpoint_and_refuses_another_network(
 ) -> None:
     base = train(config_from_dict(_tiny_config(tiny_sequence, tmp_path / 'base', steps=2)))
     # The equalisation stage has no parameters: a network trained without it fine-tunes
-    # with it (how the bundled default was made).
+    # with it.
     tuned = _tiny_config(tiny_sequence, tmp_path / 'tuned', steps=1)
     tuned['model']['trn_bins'] = 32  # type: ignore[index]
     tuned['optim']['lr'] = 0.0  # type: ignore[index]

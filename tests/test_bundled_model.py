@@ -1,0 +1,54 @@
+"""The bundled default model, thermal only as in the paper: its depth and its T-RefNet image.
+
+ORB-SLAM3 needs corners: FAST at ORB-SLAM3's lower threshold (7) found a median of 13 per
+frame on the previous default's refined image of dark_circle (which never initialised) and
+363 on this one's.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from thermbench.convert import ConvertOptions, convert_bag
+from thermbench.depth.onnx import resolve_model
+from thermbench.slam.run import run_slam
+
+EXAMPLES = Path(__file__).parents[1] / 'examples' / 'data'
+
+
+@pytest.fixture(scope='module')
+def dark_circle_thermal_only(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """examples/data/dark_circle.bag with ``--depth model --refine model`` (the defaults)."""
+    seq = tmp_path_factory.mktemp('thermal_only') / 'dark_circle'
+    convert_bag(EXAMPLES / 'dark_circle.bag', seq, ConvertOptions(depth='model', refine='model'))
+    return seq
+
+
+def test_the_refined_image_spans_the_grey_scale_and_carries_corners(
+    dark_circle_thermal_only: Path,
+) -> None:
+    frames = sorted((dark_circle_thermal_only / 'rgb').iterdir())[::10]
+    images = [np.asarray(cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)) for f in frames]
+    fast = cv2.FastFeatureDetector.create(threshold=7)
+    corners = [len(fast.detect(img)) for img in images]
+    spread = [float(np.std(img)) for img in images]
+    assert np.median(corners) >= 150, corners
+    assert min(spread) > 40, spread
+    meta = json.loads((dark_circle_thermal_only / 'thermbench.json').read_text())
+    assert meta['options']['refine'] == 'model'
+    assert Path(meta['model']['depth']['path']) == resolve_model(None)
+
+
+def test_orbslam3_tracks_dark_circle_on_the_models_depth_and_image(
+    dark_circle_thermal_only: Path, tmp_path: Path
+) -> None:
+    session = run_slam(dark_circle_thermal_only, out_root=tmp_path / 'runs', runs=2, jobs=2)
+    ok = [r.tracking.ok_fraction for r in session.runs if r.tracking]
+    print(f'dark_circle --depth model --refine model: tracked {[f"{x:.0%}" for x in ok]}')
+    assert len(ok) == 2
+    assert min(ok) >= 0.8
