@@ -1,8 +1,8 @@
 """The bundled default model, thermal only as in the paper: its depth and its T-RefNet image.
 
-ORB-SLAM3 needs corners: FAST at ORB-SLAM3's lower threshold (7) found a median of 13 per
-frame on the previous default's refined image of dark_circle (which never initialised) and
-363 on this one's.
+ORB-SLAM3 needs corners. FAST at ORB-SLAM3's lower threshold (7), every 10th frame of
+dark_circle: a median of 32 corners on the previous default's refined image (ORB-SLAM3
+never initialised on it), 954 on this one's, 516 on the classical ``temporal`` image.
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ def test_the_refined_image_spans_the_grey_scale_and_carries_corners(
     fast = cv2.FastFeatureDetector.create(threshold=7)
     corners = [len(fast.detect(img)) for img in images]
     spread = [float(np.std(img)) for img in images]
-    assert np.median(corners) >= 150, corners
-    assert min(spread) > 40, spread
+    assert np.median(corners) >= 300, corners
+    assert min(spread) > 40, spread  # (the old image passed this too: hot objects on black)
     meta = json.loads((dark_circle_thermal_only / 'thermbench.json').read_text())
     assert meta['options']['refine'] == 'model'
     assert Path(meta['model']['depth']['path']) == resolve_model(None)
