@@ -263,7 +263,8 @@ def config_from_dict(data: dict[str, Any], *, base: Path = Path()) -> TrainConfi
     if model.recurrent not in RECURRENTS:
         msg = f'[model] recurrent {model.recurrent!r}: use one of {", ".join(RECURRENTS)}'
         raise InputError(msg)
-    if model.trn_bins and not (model.trn_bins >= 4 and model.trn_plateau > 0 < model.trn_max_gain):
+    bins_ok = model.trn_bins >= 4 and model.trn_plateau > 0 and model.trn_max_gain > 0
+    if model.trn_bins and not bins_ok:
         msg = (
             f'[model] trn_bins {model.trn_bins}, trn_plateau {model.trn_plateau}, trn_max_gain '
             f'{model.trn_max_gain}: use at least 4 bins (or 0: off) and positive plateau and gain'
