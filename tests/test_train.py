@@ -364,6 +364,7 @@ def test_init_starts_from_a_checkpoint_and_refuses_another_network(
     other['train']['init'] = str(base.best)  # type: ignore[index]
     with pytest.raises(InputError, match='does not match'):
         train(config_from_dict(other))
+    assert not (tmp_path / 'other').exists()  # nothing half-written
 
 
 def test_an_equalising_model_exports_and_matches_pytorch(tmp_path: Path) -> None:

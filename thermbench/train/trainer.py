@@ -130,13 +130,20 @@ def _init_from(model: DepthNet, path: Path) -> None:
         InputError: Not a checkpoint, or one of a network with other parameters.
 
     """
-    _, ckpt = load_checkpoint(path)
-    try:
-        model.load_state_dict(ckpt['model_state'])
-    except RuntimeError as err:
-        first = str(err).splitlines()[1].strip() if '\n' in str(err) else str(err)
-        msg = f'[train] init {path}: its network does not match [model] ({first})'
-        raise InputError(msg) from None
+    base, ckpt = load_checkpoint(path)
+    ours, theirs = model.state_dict(), ckpt['model_state']
+    differ = sorted(
+        k
+        for k in ours.keys() | theirs.keys()
+        if k not in ours or k not in theirs or ours[k].shape != theirs[k].shape
+    )
+    if differ:
+        msg = (
+            f'[train] init {path}: its network ({base.config.name}) does not match [model] '
+            f'({model.config.name}): {len(differ)} tensors differ, first {differ[0]!r}'
+        )
+        raise InputError(msg)
+    model.load_state_dict(theirs)
 
 
 @torch.no_grad()
@@ -220,7 +227,6 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
     if last.exists() and not resume:
         msg = f'{out}: holds a run already; pass --resume to continue it or pick another output'
         raise InputError(msg)
-    out.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(config.train.seed)
 
     mc = config.model
@@ -250,6 +256,8 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
         best_abs_rel = float(ckpt.get('best_abs_rel', math.inf))
         sampler.rng = np.random.default_rng(config.train.seed + step)
         print(f'resumed {last} at step {step}', file=log, flush=True)
+    # Only now: bad data or a mismatched init leave no empty run directory behind.
+    out.mkdir(parents=True, exist_ok=True)
     (out / 'config.json').write_text(json.dumps(config.to_dict(), indent=2, default=str))
     gen = torch.Generator().manual_seed(config.train.seed)
 
