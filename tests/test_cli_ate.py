@@ -107,8 +107,8 @@ def _write_text(path: Path, text: str) -> Path:
     [
         ('columns', 'expected 8 columns'),
         ('nan', 'NaN'),
-        ('order', 'stamps must increase'),
-        ('ns', 'nanoseconds'),
+        ('csv8', 'quaternion order'),
+        ('kitti', '--est-format kitti'),
         ('overlap', 'no pose within'),
         ('few', 'needs at least 3'),
         ('missing', 'no such estimate'),
@@ -129,10 +129,10 @@ def test_bad_input_exits_2_with_one_line(
         est = str(_write_text(tmp_path / 'e.txt', '1 2 3\n'))
     elif case == 'nan':
         est = str(_write_text(tmp_path / 'e.txt', '1 0 0 nan 0 0 0 1\n'))
-    elif case == 'order':
-        est = str(_write_text(tmp_path / 'e.txt', '2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n'))
-    elif case == 'ns':
-        est = str(_write_text(tmp_path / 'e.txt', '1700000000123456789 0 0 0 0 0 0 1\n'))
+    elif case == 'csv8':
+        est = str(_write_text(tmp_path / 'e.csv', '1,0,0,0,0,0,0,1\n2,0,0,0,0,0,0,1\n'))
+    elif case == 'kitti':
+        est = str(_write_text(tmp_path / 'e.txt', '1 0 0 0 0 1 0 0 0 0 1 0\n'))
     elif case == 'overlap':
         est = str(_write_text(tmp_path / 'e.txt', '5 0 0 0 0 0 0 1\n6 1 0 0 0 0 0 1\n'))
     elif case == 'few':

@@ -51,7 +51,7 @@ def evo_stats(
 ) -> dict[str, float]:
     gt = file_interface.read_tum_trajectory_file(str(gt_file))
     est = file_interface.read_tum_trajectory_file(str(est_file))
-    gt, est = sync.associate_trajectories(gt, est, max_diff=0.02)
+    gt, est = sync.associate_trajectories(gt, est)  # evo's default max_diff, as ours
     est = copy.deepcopy(est)
     if align in ('se3', 'sim3'):
         est.align(gt, correct_scale=align == 'sim3')
@@ -92,7 +92,7 @@ def test_rpe_equals_evo_rpe_in_metres_and_frames(tmp_path: Path) -> None:
     g, e = write(tmp_path / 'gt.txt', gt), write(tmp_path / 'est.txt', orbslam_like(gt, scale=1.0))
     gt_e = file_interface.read_tum_trajectory_file(str(g))
     est_e = file_interface.read_tum_trajectory_file(str(e))
-    gt_e, est_e = sync.associate_trajectories(gt_e, est_e, max_diff=0.02)
+    gt_e, est_e = sync.associate_trajectories(gt_e, est_e)
     est_e = copy.deepcopy(est_e)
     est_e.align(gt_e)
     for delta, unit, evo_unit in ((0.5, 'm', metrics.Unit.meters), (10, 'f', metrics.Unit.frames)):
@@ -160,13 +160,9 @@ def test_ok_share_comes_from_tracking_csv_beside_the_estimate(tmp_path: Path) ->
     [
         ('1 2 3 4 0 0 0\n', 'expected 8 columns'),
         ('1 2 3 nan 0 0 0 1\n', 'NaN'),
-        ('2 0 0 0 0 0 0 1\n1 0 0 0 0 0 0 1\n', 'stamps must increase'),
-        ('1 0 0 0 0 0 0 1\n1 0 0 5 0 0 0 1\n', 'stamps must increase'),  # two poses, one stamp
-        (
-            '1700000000000000000 0 0 0 0 0 0 1\n',
-            'stamps look like nanoseconds; pass --stamp-scale 1e-9',
-        ),
+        ('1 0 0 0 0 0 0 1\n2 0 0 0 0 0 0 0\n', 'zero quaternion'),
         ('# only a comment\n', 'no poses'),
+        ('1 2 3 4 5 6 7 8 9 10 11 12\n', 'KITTI poses: pass --format kitti'),
     ],
 )
 def test_bad_trajectory_files_name_the_file(tmp_path: Path, text: str, message: str) -> None:
@@ -175,6 +171,14 @@ def test_bad_trajectory_files_name_the_file(tmp_path: Path, text: str, message: 
     with pytest.raises(InputError, match=message) as err:
         read_tum(path)
     assert str(path) in str(err.value)
+
+
+def test_nanoseconds_kept_so_by_an_explicit_scale_are_refused(tmp_path: Path) -> None:
+    path = tmp_path / 'ns.txt'
+    path.write_text('1700000000000000000 0 0 0 0 0 0 1\n')
+    with pytest.raises(InputError, match='stamps look like nanoseconds, but --stamp-scale 1'):
+        read_tum(path, stamp_scale=1.0)
+    assert read_tum(path).stamps_s[0] == pytest.approx(1.7e9)  # detected without a scale
 
 
 def test_lines_repeating_the_previous_one_are_skipped(

@@ -9,19 +9,27 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import tempfile
+from contextlib import suppress
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.evaluation.formats import FORMATS, Trajectory, read_trajectory, split_bag_spec
 from thermbench.evaluation.trajectory import (
     ALIGNMENTS,
+    MAX_DT_S,
     AteResult,
     SessionAte,
     ate,
     ate_session,
+    check_session_state,
     is_session,
-    read_tum,
+    resolve_estimate,
     resolve_groundtruth,
 )
 
@@ -31,19 +39,32 @@ if TYPE_CHECKING:
     from thermbench.evaluation.trajectory import Spread
 
 
+_EVO_NOTE = (
+    "The Euclidean and rotation numbers equal evo_ape's for the same alignment and "
+    "--max-dt (evo's --t_max_diff, 0.01 s by default in both); per-axis errors and "
+    'coverage are added. Where thermbench reads differently from evo: a line repeating the '
+    'previous one exactly (ORB-SLAM3 after a map reset) counts once; stamps out of order are '
+    'sorted (evo matches them in file order: the same pairs, so the same APE for se3, sim3 '
+    'and none alignment); nanosecond stamps are recognised per file; a CSV without a header '
+    'naming its columns is refused rather than read in a guessed quaternion order.'
+)
+
+
 def register(sub: Any) -> None:
     """Add the ``ate`` subcommand."""
     p: argparse.ArgumentParser = sub.add_parser(
         'ate',
         help='absolute trajectory error per axis, with coverage, RPE and paper figures',
-        description='Compare estimates (TUM files, run-slam run or session directories) with '
-        'a ground truth (a TUM file or a sequence directory). The Euclidean numbers equal '
-        "evo_ape's for the same alignment; per-axis errors and coverage are added.",
+        description='Compare estimates (trajectory files, BAG:/topic, run-slam run or session '
+        'directories) with a ground truth (a trajectory file, BAG:/topic or a sequence '
+        'directory). Files: TUM, EuRoC/ASL CSV (read by its header), KITTI (--format kitti). '
+        + _EVO_NOTE,
     )
     p.add_argument('groundtruth', metavar='GT', type=Path)
     p.add_argument('estimates', metavar='EST', type=Path, nargs='+')
-    p.add_argument('--max-dt', type=float, default=0.02, metavar='S',
-                   help='largest stamp difference of a matched pair (default 0.02 s)')  # fmt: skip
+    p.add_argument('--max-dt', type=float, default=MAX_DT_S, metavar='S',
+                   help=f'largest stamp difference of a matched pair (default {MAX_DT_S:g} s, '
+                   "evo's default)")  # fmt: skip
     p.add_argument('--t-offset', type=float, default=0.0, metavar='S',
                    help="added to the estimates' stamps before matching")  # fmt: skip
     p.add_argument('--align', choices=ALIGNMENTS, default='se3',
@@ -52,8 +73,27 @@ def register(sub: Any) -> None:
     p.add_argument('--delta', type=float, default=1.0, help='RPE pair distance (default 1)')
     p.add_argument('--delta-unit', choices=('m', 's', 'f'), default='m',
                    help='RPE delta unit: metres, seconds or frames (default m)')  # fmt: skip
-    p.add_argument('--stamp-scale', type=float, default=1.0, metavar='F',
-                   help='multiply file stamps by F (1e-9 for nanoseconds)')  # fmt: skip
+    files = p.add_argument_group('trajectory files')
+    files.add_argument('--format', dest='format_any', choices=(*FORMATS, 'png', 'pdf'),
+                       metavar='FMT',
+                       help='file format of GT and EST: auto (default: TUM, or the columns a '
+                       'header names), tum, euroc (stamp [ns], p xyz, q wxyz), kitti (12 '
+                       'numbers per pose, no stamps); png or pdf mean --plot-format')  # fmt: skip
+    files.add_argument('--gt-format', choices=FORMATS, help='file format of GT only')
+    files.add_argument('--est-format', choices=FORMATS, help='file format of the EST files only')
+    files.add_argument('--times', type=Path, metavar='FILE',
+                       help='stamps of KITTI poses, one per line (without: poses match by '
+                       'index, as evo_ape kitti)')  # fmt: skip
+    files.add_argument('--stamp-scale', type=float, metavar='F',
+                       help='multiply the stamps of every file by F (1e-9 for nanoseconds; '
+                       'default: detect nanoseconds per file)')  # fmt: skip
+    files.add_argument('--gt-stamp-scale', type=float, metavar='F', help='the same, GT only')
+    files.add_argument('--est-stamp-scale', type=float, metavar='F', help='the same, EST only')
+    p.add_argument(
+        '--allow-partial',
+        action='store_true',
+        help='evaluate a .partial or .failed run-slam session (said as k of n runs)',
+    )
     p.add_argument('--label', action='append', default=[], metavar='NAME',
                    help='name of each estimate, in order (repeatable)')  # fmt: skip
     p.add_argument('--json', type=Path, metavar='FILE', help='write every number as JSON')
@@ -61,9 +101,28 @@ def register(sub: Any) -> None:
                    help='write per-pose errors: label,stamp,ex,ey,ez,e')  # fmt: skip
     p.add_argument('--plot', type=Path, nargs='?', const=Path('ate_figures'), metavar='DIR',
                    help='write figures into DIR (default ate_figures/)')  # fmt: skip
-    p.add_argument('--format', dest='fmt', choices=('png', 'pdf'), default='png')
+    p.add_argument('--plot-format', dest='fmt', choices=('png', 'pdf'), default=None)
     p.add_argument('--force', action='store_true', help='replace existing output files')
     p.set_defaults(run=run)
+
+
+def _resolve_flags(args: argparse.Namespace) -> None:
+    """Per-file formats and stamp scales from the shared and the per-file flags."""
+    shared = args.format_any
+    if shared in {'png', 'pdf'}:
+        args.fmt = args.fmt or shared
+        shared = None
+    args.fmt = args.fmt or 'png'
+    args.gt_format = args.gt_format or shared or 'auto'
+    args.est_format = args.est_format or shared or 'auto'
+    if args.gt_stamp_scale is None:
+        args.gt_stamp_scale = args.stamp_scale
+    if args.est_stamp_scale is None:
+        args.est_stamp_scale = args.stamp_scale
+    for flag, value in (('--stamp-scale', args.gt_stamp_scale), ('', args.est_stamp_scale)):
+        if value is not None and not (np.isfinite(value) and value > 0):
+            msg = f'{flag or "--est-stamp-scale"} must be positive, got {value}'
+            raise InputError(msg)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -71,7 +130,9 @@ def run(args: argparse.Namespace) -> int:
     if args.label and len(args.label) != len(args.estimates):
         msg = f'{len(args.label)} --label for {len(args.estimates)} estimates; give one each'
         raise InputError(msg)
-    outputs = [p for p in (args.json, args.csv) if p is not None]
+    _resolve_flags(args)
+    files = [p for p in (args.json, args.csv) if p is not None]
+    outputs = list(files)
     if args.plot is not None:
         from thermbench.evaluation.plots import figure_paths
 
@@ -79,21 +140,31 @@ def run(args: argparse.Namespace) -> int:
     if not args.force and (existing := [str(p) for p in outputs if p.exists()]):
         msg = f'{", ".join(existing)} exist(s); pass --force to replace'
         raise InputError(msg)
-    gt = read_tum(resolve_groundtruth(args.groundtruth), stamp_scale=args.stamp_scale)
+    check_writable(files, folders=[args.plot] if args.plot is not None else [])
+    gt = _read(args.groundtruth, args, 'gt')
     options = _options(args)
     rows: list[AteResult] = []
     sessions: list[tuple[str, SessionAte]] = []
     for i, est in enumerate(args.estimates):
         label = args.label[i] if args.label else None
         if is_session(est):
-            s = ate_session(groundtruth=gt, session=est, **options)
+            s = ate_session(
+                groundtruth=gt, session=est, allow_partial=args.allow_partial, **options
+            )
             name = label or est.name
             several = len(args.estimates) > 1
             for r in s.runs:
                 rows.append(_relabel(r, f'{name}/{r.label}' if several else r.label))
             sessions.append((name, s))
-        else:
+        elif est.is_dir():
+            check_session_state(est, allow_partial=args.allow_partial)
             rows.append(ate(groundtruth=gt, estimate=est, label=label, **options))
+        else:
+            tracking = resolve_estimate(est)[1] if est.is_file() else None
+            traj = _read(est, args, 'est')
+            rows.append(
+                ate(groundtruth=gt, estimate=traj, label=label, tracking_csv=tracking, **options)
+            )
     print(format_table(rows, sessions))
     if args.json is not None:
         _write_atomic(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
@@ -105,11 +176,28 @@ def run(args: argparse.Namespace) -> int:
         try:
             written = write_figures(args.plot, gt, rows, fmt=args.fmt)
         except OSError as err:
-            msg = f'{args.plot}: cannot write figures ({err})'
+            msg = f'{args.plot}: cannot write figures ({err.strerror or err})'
             raise ThermbenchError(msg) from None
         for path in written:
             print(f'wrote {path}')
     return 0
+
+
+def _read(path: Path, args: argparse.Namespace, which: str) -> Trajectory:
+    """GT or one EST file (or ``BAG:/topic``), with its own format and stamp scale."""
+    spec = str(path)
+    if which == 'gt' and (path.is_dir() or split_bag_spec(spec) is None):
+        path = resolve_groundtruth(path)
+    if which == 'est' and not path.exists() and split_bag_spec(spec) is None:
+        resolve_estimate(path)  # says what an estimate can be
+    return read_trajectory(
+        path if path.exists() else spec,
+        fmt=getattr(args, f'{which}_format'),
+        stamp_scale=getattr(args, f'{which}_stamp_scale'),
+        times=args.times,
+        flag=f'--{which}-stamp-scale',
+        format_flag=f'--{which}-format',
+    )
 
 
 def _relabel(r: AteResult, label: str) -> AteResult:
@@ -144,8 +232,9 @@ def format_table(rows: Sequence[AteResult], sessions: Sequence[tuple[str, Sessio
     body = [[r.label, *(_cell(f, r.summary()[k]) for k, _, f in _COLUMNS)] for r in rows]
     for name, s in sessions:
         prefix = f'{name}: ' if len(sessions) > 1 or len(rows) > len(s.runs) else ''
+        over = f' ({len(s.runs)} of {s.runs_total} runs)'
         body.append(
-            [f'{prefix}median', *(_median_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
+            [f'{prefix}median{over}', *(_median_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
         )
         body.append(
             [f'{prefix}min..max', *(_range_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
@@ -167,7 +256,17 @@ def format_table(rows: Sequence[AteResult], sessions: Sequence[tuple[str, Sessio
     align = rows[0].alignment.method if rows else ''
     delta, unit = rows[0].rpe_delta if rows else (0.0, 'm')
     footer = f'errors in metres, alignment {align}, RPE over {delta:g} {unit}'
-    return '\n'.join([*lines, footer, *notes])
+    cover = (
+        "cover: share of the ground truth's time span with matched poses (below 100% where "
+        'the estimate does not span it: a late start, tracking lost, frames dropped at FFC)'
+    )
+    states = [
+        f'{name}: a {s.state} session (--allow-partial): {len(s.runs)} of {s.runs_total} '
+        'runs evaluated, not a complete result'
+        for name, s in sessions
+        if s.state != 'complete'
+    ]
+    return '\n'.join([*lines, footer, cover, *states, *notes])
 
 
 def _median_cell(s: Spread | None, fmt: str) -> str:
@@ -206,12 +305,22 @@ def _json(
 ) -> dict[str, Any]:
     return {
         'groundtruth': str(args.groundtruth),
-        'options': _options(args),
+        'options': {
+            **_options(args),
+            'gt_format': args.gt_format,
+            'est_format': args.est_format,
+            'gt_stamp_scale': args.gt_stamp_scale,
+            'times': None if args.times is None else str(args.times),
+        },
         'estimates': [_result_json(r) for r in rows],
         'sessions': [
             {
                 'name': name,
                 'session': str(s.session),
+                'state': s.state,
+                'runs_evaluated': len(s.runs),
+                'runs_total': s.runs_total,
+                'runs_note': f'{len(s.runs)} of {s.runs_total} runs',
                 'summary': {k: asdict(v) for k, v in s.summary.items()},
                 'failed': [{'run': str(p), 'error': why} for p, why in s.failed],
             }
@@ -229,6 +338,42 @@ def _csv(rows: Sequence[AteResult]) -> str:
     return '\n'.join(lines) + '\n'
 
 
+def check_writable(outputs: Sequence[Path], *, folders: Sequence[Path] = ()) -> None:
+    """Refuse, before any work, outputs that cannot be written where they are to go.
+
+    Each output file's (or output folder's) nearest existing folder must be one a file
+    can be created in: probed by creating one, since permission bits say nothing for
+    root or on a read-only mount.
+
+    Raises:
+        InputError: The first output that cannot be written, and why.
+
+    """
+    probed: dict[Path, str | None] = {}
+    for path in [*outputs, *folders]:
+        folder = path.absolute() if path in folders else path.absolute().parent
+        while not folder.exists():
+            folder = folder.parent
+        if folder not in probed:
+            probed[folder] = _probe(folder)
+        if (why := probed[folder]) is not None:
+            msg = f'{path}: cannot write there ({why}); choose another path'
+            raise InputError(msg)
+
+
+def _probe(folder: Path) -> str | None:
+    if not folder.is_dir():
+        return f'{folder} is not a directory'
+    try:
+        fd, name = tempfile.mkstemp(dir=folder, prefix='.thermbench-probe-')
+    except OSError as err:
+        return str(err.strerror or err)
+    os.close(fd)
+    with suppress(OSError):
+        Path(name).unlink()
+    return None
+
+
 def _write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same directory."""
     tmp = path.with_name(f'.{path.name}.tmp')
@@ -238,13 +383,18 @@ def _write_atomic(path: Path, text: str) -> None:
         tmp.write_text(text, encoding='utf-8')
         tmp.replace(path)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
+        with suppress(OSError):  # on a read-only file system even this fails
+            tmp.unlink(missing_ok=True)
         msg = f'{path}: cannot write ({err.strerror or err})'
         raise ThermbenchError(msg) from None
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``ate`` keyword arguments the flags set (also written into ``--json``)."""
+    """The ``ate`` keyword arguments the flags set (also written into ``--json``).
+
+    ``stamp_scale`` is the estimates' (run directories and sessions are read by ``ate``);
+    the ground truth is read once, with its own.
+    """
     return {
         'max_dt': args.max_dt,
         't_offset': args.t_offset,
@@ -252,5 +402,5 @@ def _options(args: argparse.Namespace) -> dict[str, Any]:
         'n_align': args.n_align,
         'delta': args.delta,
         'delta_unit': args.delta_unit,
-        'stamp_scale': args.stamp_scale,
+        'stamp_scale': args.est_stamp_scale,
     }

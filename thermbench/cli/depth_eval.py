@@ -8,7 +8,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from thermbench.cli.ate import _write_atomic
+from thermbench.cli.ate import _write_atomic, check_writable
 from thermbench.errors import InputError
 from thermbench.evaluation.depth import depth_metrics, load_pair
 
@@ -37,6 +37,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None and args.json.exists() and not args.force:
         msg = f'{args.json} exists; pass --force to replace it'
         raise InputError(msg)
+    if args.json is not None:
+        check_writable([args.json])
     pred, gt, names = load_pair(args.pred, args.gt, factor=args.factor)
     m = depth_metrics(
         pred=pred,

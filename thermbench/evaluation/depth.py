@@ -141,8 +141,8 @@ def depth_metrics(
     )
 
 
-def depth_files(path: Path, *, prefer: tuple[str, ...] = ('depth',)) -> dict[str, Path]:
-    """PNG depth maps by file name: a folder of PNGs, or a sequence's ``depth*/`` folder."""
+def depth_folder(path: Path, *, prefer: tuple[str, ...] = ('depth',)) -> Path:
+    """The folder of depth PNGs ``path`` means: itself, or a sequence's ``depth*/`` folder."""
     path = Path(path)
     for sub in prefer:
         if (path / sub).is_dir():
@@ -151,7 +151,13 @@ def depth_files(path: Path, *, prefer: tuple[str, ...] = ('depth',)) -> dict[str
     if not path.is_dir():
         msg = f'{path}: not a directory of depth PNGs or a sequence directory'
         raise InputError(msg)
-    return {p.name: p for p in sorted(path.glob('*.png'))}
+    return path
+
+
+def depth_files(path: Path, *, prefer: tuple[str, ...] = ('depth',)) -> dict[str, Path]:
+    """PNG depth maps by file name: a folder of PNGs, or a sequence's ``depth*/`` folder."""
+    folder = depth_folder(path, prefer=prefer)
+    return {p.name: p for p in sorted(folder.glob('*.png'))}
 
 
 def read_depth_png(path: Path, factor: float) -> DepthStack:
@@ -172,7 +178,8 @@ def load_pair(
     ``depth_gt/`` or else ``depth/`` for the ground truth); ``.npy`` stacks by index.
 
     Raises:
-        InputError: Unreadable inputs, no common file names, or different counts.
+        InputError: Unreadable inputs, no common file names, different counts, or PRED
+            and GT naming the same maps (a sequence without ``depth_gt/`` given twice).
 
     """
     if not (np.isfinite(factor) and factor > 0):
@@ -183,13 +190,28 @@ def load_pair(
         if pred.suffix != '.npy' or gt.suffix != '.npy':
             msg = 'pass both PRED and GT as .npy files, or both as PNG folders/sequences'
             raise InputError(msg)
+        if pred.resolve() == gt.resolve():
+            msg = f'PRED and GT are the same file ({pred}): pass the ground-truth depth as GT'
+            raise InputError(msg)
         p, g = _npy(pred), _npy(gt)
         if len(p) != len(g):
             msg = f'{pred} has {len(p)} maps, {gt} has {len(g)}'
             raise InputError(msg)
         return p, g, [str(i) for i in range(len(p))]
-    pf = depth_files(pred, prefer=('depth', 'depth_pred'))
-    gf = depth_files(gt, prefer=('depth_gt', 'depth'))
+    pred_dir = depth_folder(pred, prefer=('depth', 'depth_pred'))
+    gt_dir = depth_folder(gt, prefer=('depth_gt', 'depth'))
+    if pred_dir.resolve() == gt_dir.resolve():
+        # Without depth_gt/ a sequence's ground truth falls back to its depth/: the
+        # prediction would be scored against itself (AbsRel 0).
+        missing = f'{gt} has no depth_gt/, so ' if gt_dir != gt else ''
+        msg = (
+            f'{missing}PRED and GT are the same depth maps ({pred_dir}); pass the ground '
+            'truth as GT: a sequence with depth_gt/ (convert --depth model writes the '
+            'recorded sensor depth there) or a folder of ground-truth depth PNGs'
+        )
+        raise InputError(msg)
+    pf = {p.name: p for p in sorted(pred_dir.glob('*.png'))}
+    gf = {p.name: p for p in sorted(gt_dir.glob('*.png'))}
     names = sorted(set(pf) & set(gf))
     if not names:
         msg = f'no depth PNG names common to {pred} ({len(pf)} files) and {gt} ({len(gf)})'

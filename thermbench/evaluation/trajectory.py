@@ -8,9 +8,11 @@ error per axis, the share of the ground-truth time the estimate covers, the long
 and the share of frames ORB-SLAM3 tracked OK (from ``tracking.csv``). An ATE over a tenth
 of the trajectory must not look like success.
 
-Inputs are TUM trajectory files (ORB-SLAM3's ``CameraTrajectory.txt`` and
-``KeyFrameTrajectory.txt`` included), ``run-slam`` run directories, and, through
-``ate_session``, a whole session of runs, summarised by median and spread.
+Inputs are trajectories of any format ``thermbench.evaluation.formats`` reads (TUM,
+EuRoC, KITTI, bag topics; ORB-SLAM3's ``CameraTrajectory.txt``), ``run-slam`` run
+directories, and, through ``ate_session``, a whole session of runs, summarised by median
+and spread: a session ``run-slam`` did not finish (``.partial``, ``.failed``) only when
+asked, and then said to be over k of n runs.
 
 Deliberately not here: plotting (``thermbench.evaluation.plots``), writing files, and
 association by interpolation (poses are matched, never resampled, as in the TUM tools).
@@ -19,6 +21,7 @@ association by interpolation (poses are matched, never resampled, as in the TUM 
 from __future__ import annotations
 
 import csv
+import json
 import logging
 import re
 from dataclasses import dataclass, field
@@ -27,10 +30,46 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from evo.core import geometry, sync
-from evo.core.trajectory import PoseTrajectory3D
 from scipy.spatial.transform import Rotation
 
 from thermbench.errors import InputError
+from thermbench.evaluation.formats import (
+    CAMERA_TRAJECTORY,
+    Trajectory,
+    read_trajectory,
+    read_tum,
+    split_bag_spec,
+)
+
+__all__ = [
+    'ALIGNMENTS',
+    'CAMERA_TRAJECTORY',
+    'GAP_PERIODS',
+    'MAX_DT_S',
+    'TRACKING_CSV',
+    'Alignment',
+    'AteResult',
+    'AxisStats',
+    'Coverage',
+    'PoseErrors',
+    'SessionAte',
+    'Spread',
+    'Stats',
+    'Trajectory',
+    'ate',
+    'ate_session',
+    'check_session_state',
+    'coverage',
+    'is_session',
+    'read_ok_fraction',
+    'read_tum',
+    'resolve_estimate',
+    'resolve_groundtruth',
+    'run_directories',
+    'runs_listed',
+    'session_state',
+    'summarise',
+]
 
 log = logging.getLogger(__name__)
 
@@ -40,50 +79,18 @@ if TYPE_CHECKING:
     Array = npt.NDArray[np.float64]
 
 Align = Literal['se3', 'sim3', 'origin', 'none']
+SessionState = Literal['complete', 'partial', 'failed']
 DeltaUnit = Literal['m', 's', 'f']
 
 ALIGNMENTS: tuple[Align, ...] = ('se3', 'sim3', 'origin', 'none')
-CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
+#: Largest stamp difference of a matched pair: evo's default (``--t_max_diff``).
+MAX_DT_S = 0.01
 TRACKING_CSV = 'tracking.csv'
 #: A gap between consecutive matched poses longer than this many median periods is
 #: counted as not covered.
 GAP_PERIODS = 3.0
-#: Stamps above this are not seconds since 1970 (that is ~1.7e9) but nanoseconds.
-_NS_STAMP = 1e12
 _MIN_POSES: dict[str, int] = {'se3': 3, 'sim3': 3, 'origin': 1, 'none': 1}
-_SPLIT = re.compile(r'[\s,]+')
 _RUN_DIR = re.compile(r'run_\d+')
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Stamped camera-to-world poses, as a TUM file holds them.
-
-    Attributes:
-        stamps_s: (N,) float64 stamps in seconds, strictly increasing.
-        xyz: (N, 3) float64 positions in metres.
-        quat_xyzw: (N, 4) float64 unit quaternions, TUM order (qx qy qz qw).
-        name: What the trajectory is called in tables and legends.
-        path: The file it was read from, if any.
-
-    """
-
-    stamps_s: Array
-    xyz: Array
-    quat_xyzw: Array
-    name: str = ''
-    path: Path | None = None
-
-    def __len__(self) -> int:
-        return len(self.stamps_s)
-
-    def to_evo(self, *, stamp_offset_s: float = 0.0) -> PoseTrajectory3D:
-        """The trajectory as evo's ``PoseTrajectory3D`` (quaternions in evo's wxyz order)."""
-        return PoseTrajectory3D(
-            positions_xyz=self.xyz,
-            orientations_quat_wxyz=self.quat_xyzw[:, [3, 0, 1, 2]],
-            timestamps=self.stamps_s + stamp_offset_s,
-        )
 
 
 @dataclass(frozen=True)
@@ -230,6 +237,9 @@ class SessionAte:
         runs: The runs that could be evaluated, in run order.
         failed: (run directory, why) for the runs that could not.
         summary: Median, min and max over ``runs`` of each ``AteResult.summary`` number.
+        state: ``complete``, or ``partial``/``failed`` (evaluated with ``allow_partial``).
+        runs_total: The runs the session holds (``summary.json``'s list, else its
+            ``run_NN`` directories): the median is over ``len(runs)`` of them.
 
     """
 
@@ -237,108 +247,11 @@ class SessionAte:
     runs: list[AteResult]
     failed: list[tuple[Path, str]]
     summary: dict[str, Spread]
+    state: SessionState = 'complete'
+    runs_total: int = 0
 
 
 # --- reading ----------------------------------------------------------------------------
-
-
-def read_tum(path: Path, *, stamp_scale: float = 1.0, name: str | None = None) -> Trajectory:
-    """Read a TUM trajectory file strictly.
-
-    Args:
-        path: ``timestamp tx ty tz qx qy qz qw`` lines; ``#`` comments, blank lines, commas
-            and tabs allowed (as the TUM tools).
-        stamp_scale: Multiply the stamps by this (1e-9 for nanoseconds).
-        name: Its name in tables (default: the file name, or the run directory's name
-            for ``CameraTrajectory.txt``).
-
-    Raises:
-        InputError: Unreadable or empty file, a line without eight numbers, NaN or
-            infinite values, zero quaternions, stamps that do not increase, or stamps
-            that look like nanoseconds; the message names the file (and line). A line
-            repeating the previous one exactly (as ORB-SLAM3 writes after a map reset) is
-            skipped with a warning.
-
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as err:
-        msg = f'{path}: cannot read the trajectory ({err})'
-        raise InputError(msg) from None
-    numbers: list[int] = []
-    rows: list[list[str]] = []
-    commas = ',' in text  # str.split is several times faster than the regular expression
-    for number, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped or stripped.startswith('#'):
-            continue
-        fields = [f for f in _SPLIT.split(stripped) if f] if commas else stripped.split()
-        if len(fields) != 8:
-            msg = (
-                f'{path}:{number}: expected 8 columns (timestamp tx ty tz qx qy qz qw), '
-                f'got {len(fields)}'
-            )
-            raise InputError(msg)
-        numbers.append(number)
-        rows.append(fields)
-    if not rows:
-        msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
-        raise InputError(msg)
-    try:
-        values = np.array(rows, dtype=np.float64)
-    except ValueError:
-        bad = next(i for i, r in enumerate(rows) if not _all_floats(r))
-        msg = f'{path}:{numbers[bad]}: not a number in {" ".join(rows[bad])!r}'
-        raise InputError(msg) from None
-    finite = np.isfinite(values).all(axis=1)
-    if not finite.all():
-        msg = f'{path}:{numbers[int(np.argmin(finite))]}: NaN or infinite value'
-        raise InputError(msg)
-    norms = np.linalg.norm(values[:, 4:], axis=1)
-    if (norms < 1e-6).any():
-        msg = f'{path}:{numbers[int(np.argmax(norms < 1e-6))]}: zero quaternion'
-        raise InputError(msg)
-    stamps = values[:, 0] * float(stamp_scale)
-    if np.abs(stamps).max() > _NS_STAMP:
-        msg = f'{path}: stamps look like nanoseconds; pass --stamp-scale 1e-9'
-        raise InputError(msg)
-    repeated = np.zeros(len(stamps), bool)
-    repeated[1:] = (np.diff(stamps) == 0) & (values[1:, 1:] == values[:-1, 1:]).all(axis=1)
-    if repeated.any():
-        # ORB-SLAM3 writes the same line again for frames after a map reset; a repeat
-        # carries nothing, and a pose at a stamp counts once.
-        log.warning('%s: %d repeated lines (same stamp, same pose) ignored', path, repeated.sum())
-        keep = ~repeated
-        values, stamps = values[keep], stamps[keep]
-        norms = norms[keep]
-        numbers = [n for n, k in zip(numbers, keep, strict=True) if k]
-        rows = [r for r, k in zip(rows, keep, strict=True) if k]
-    if len(stamps) > 1 and (step := np.diff(stamps) <= 0).any():
-        i = int(np.argmax(step)) + 1
-        msg = (
-            f'{path}:{numbers[i]}: stamps must increase, but {rows[i][0]} follows {rows[i - 1][0]}'
-        )
-        raise InputError(msg)
-    if name is None:
-        name = (
-            path.parent.name if path.name == CAMERA_TRAJECTORY and path.parent.name else path.stem
-        )
-    return Trajectory(
-        stamps_s=stamps,
-        xyz=values[:, 1:4].copy(),
-        quat_xyzw=values[:, 4:] / norms[:, None],
-        name=name,
-        path=path,
-    )
-
-
-def _all_floats(fields: list[str]) -> bool:
-    try:
-        [float(f) for f in fields]
-    except ValueError:
-        return False
-    return True
 
 
 def resolve_groundtruth(path: Path) -> Path:
@@ -365,6 +278,63 @@ def run_directories(session: Path) -> list[Path]:
         target = latest if latest.is_dir() else session / latest.read_text().strip()
         return run_directories(target)
     return runs
+
+
+def session_state(path: Path) -> tuple[SessionState, Path]:
+    """Whether a session (or the session holding a run directory) is complete, and which.
+
+    ``run-slam`` writes a session as ``<ts>.partial`` and renames it ``<ts>`` when it is
+    done, or ``<ts>.failed`` when no run succeeded: a ``.partial`` session is one that
+    was interrupted, or is still running.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return 'complete', path
+    session = path.parent if _RUN_DIR.fullmatch(path.name) else path
+    if not _RUN_DIR.fullmatch(path.name) and not any(
+        p.is_dir() and _RUN_DIR.fullmatch(p.name) for p in path.iterdir()
+    ):
+        latest = session / 'latest'
+        if latest.exists():
+            session = latest.resolve() if latest.is_dir() else session / latest.read_text().strip()
+    suffixes: tuple[SessionState, ...] = ('partial', 'failed')
+    for suffix in suffixes:
+        if session.name.endswith(f'.{suffix}'):
+            return suffix, session
+    return 'complete', session
+
+
+def runs_listed(session: Path) -> int:
+    """How many runs a session was to hold: ``summary.json``'s list, else its run directories."""
+    try:
+        listed = json.loads((Path(session) / 'summary.json').read_text(encoding='utf-8'))['runs']
+        if isinstance(listed, list):
+            return max(len(listed), len(run_directories(session)))
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return len(run_directories(session))
+
+
+def check_session_state(path: Path, *, allow_partial: bool) -> SessionState:
+    """Refuse a run or session that ``run-slam`` did not finish, unless allowed.
+
+    Raises:
+        InputError: ``path`` is, or lies in, a ``.partial`` or ``.failed`` session and
+            ``allow_partial`` is false.
+
+    """
+    state, session = session_state(path)
+    if state != 'complete' and not allow_partial:
+        why = 'interrupted, or still running' if state == 'partial' else 'marked failed'
+        where = 'lies in' if path != session else 'is'
+        done = sum((r / CAMERA_TRAJECTORY).is_file() for r in run_directories(session))
+        msg = (
+            f'{path} {where} a {state} run-slam session ({why}): {done} of '
+            f'{runs_listed(session)} runs have a trajectory, and their median is not the '
+            'result; rerun run-slam, or pass --allow-partial to evaluate them as such'
+        )
+        raise InputError(msg)
+    return state
 
 
 def is_session(path: Path) -> bool:
@@ -419,15 +389,23 @@ def read_ok_fraction(path: Path) -> float:
 # --- measuring --------------------------------------------------------------------------
 
 
-def _as_trajectory(value: Trajectory | Path | str, what: str, stamp_scale: float) -> Trajectory:
+def _as_trajectory(
+    value: Trajectory | Path | str, what: str, stamp_scale: float | None
+) -> Trajectory:
     if isinstance(value, Trajectory):
         return value
+    spec = str(value)
     path = Path(value)
+    bag = split_bag_spec(spec) is not None
     if what == 'ground truth':
-        return read_tum(resolve_groundtruth(path), stamp_scale=stamp_scale)
-    file, _ = resolve_estimate(path)
-    name = path.name if path.is_dir() else None
-    return read_tum(file, stamp_scale=stamp_scale, name=name)
+        if path.is_dir() or not bag:
+            path = resolve_groundtruth(path)
+        return read_trajectory(path if path.exists() else spec, stamp_scale=stamp_scale)
+    if path.is_dir() or not bag:
+        file, _ = resolve_estimate(path)
+        if path.is_dir():
+            return read_tum(file, stamp_scale=stamp_scale, name=path.name)
+    return read_trajectory(path if path.exists() else spec, stamp_scale=stamp_scale)
 
 
 def _stats(err: Array) -> Stats:
@@ -453,7 +431,8 @@ def _axis(err: Array) -> AxisStats:
 def coverage(groundtruth_stamps_s: Array, matched_stamps_s: Array, estimate_poses: int) -> Coverage:
     """The share of the ground truth's span covered by matched poses; see ``Coverage``."""
     gt = np.asarray(groundtruth_stamps_s, dtype=np.float64)
-    t = np.sort(np.asarray(matched_stamps_s, dtype=np.float64))
+    # A stamp matched twice (ground truth repeating a stamp) covers no time twice.
+    t = np.unique(np.asarray(matched_stamps_s, dtype=np.float64))
     span = float(gt[-1] - gt[0]) if len(gt) > 1 else 0.0
     if len(t) == 0:
         return Coverage(0.0, span, 0, estimate_poses, span)
@@ -510,6 +489,25 @@ def _associate(
     return np.asarray(ids_gt, dtype=np.intp), np.asarray(ids_est, dtype=np.intp)
 
 
+def _check_indexed(gt: Trajectory, est: Trajectory, where: str) -> None:
+    """Poses without stamps (KITTI) match index by index, and only with their own kind."""
+    if gt.indexed and est.indexed:
+        if len(gt) != len(est):
+            msg = (
+                f'{where}: {len(est)} poses against {len(gt)} in the ground truth; KITTI poses '
+                'without stamps match by index and need as many each (as evo_ape kitti), or '
+                'pass --times FILE with their stamps'
+            )
+            raise InputError(msg)
+    elif gt.indexed or est.indexed:
+        which = gt if gt.indexed else est
+        msg = (
+            f'{which.path or which.name}: KITTI poses have no stamps to match the other '
+            'trajectory by; pass --times FILE (one stamp per pose)'
+        )
+        raise InputError(msg)
+
+
 def _rpe_pairs(xyz: Array, stamps_s: Array, delta: float, unit: DeltaUnit) -> npt.NDArray[np.intp]:
     """Consecutive (i, j) pairs delta apart, as evo's RPE (all_pairs=False) chooses them.
 
@@ -547,21 +545,22 @@ def ate(
     *,
     groundtruth: Trajectory | Path | str,
     estimate: Trajectory | Path | str,
-    max_dt: float = 0.02,
+    max_dt: float = MAX_DT_S,
     t_offset: float = 0.0,
     align: Align = 'se3',
     n_align: int | None = None,
     tracking_csv: Path | None = None,
     delta: float = 1.0,
     delta_unit: DeltaUnit = 'm',
-    stamp_scale: float = 1.0,
+    stamp_scale: float | None = None,
     label: str | None = None,
 ) -> AteResult:
     """Absolute trajectory error of one estimate; see the module docstring.
 
     Args:
-        groundtruth: A ``Trajectory``, a TUM file or a sequence directory.
-        estimate: A ``Trajectory``, a TUM file or a run directory (its
+        groundtruth: A ``Trajectory``, a trajectory file (``formats.read_trajectory``),
+            ``BAG:/topic`` or a sequence directory.
+        estimate: A ``Trajectory``, a trajectory file, ``BAG:/topic`` or a run directory (its
             ``CameraTrajectory.txt``; the ``tracking.csv`` beside it is read too).
         max_dt: Largest stamp difference of a matched pair (seconds).
         t_offset: Added to the estimate's stamps before matching (seconds).
@@ -571,7 +570,8 @@ def ate(
         tracking_csv: The per-frame log to take the OK share from (default: beside the
             estimate file).
         delta: RPE pair distance, in ``delta_unit`` ('m', 's', 'f' = frames).
-        stamp_scale: Multiply file stamps by this (1e-9 for nanoseconds).
+        stamp_scale: Multiply file stamps by this (1e-9 for nanoseconds); None: detect
+            nanoseconds per file.
         label: Name in tables (default: the run directory's or file's name).
 
     Raises:
@@ -594,12 +594,13 @@ def ate(
     if n_align is not None and n_align < 1:
         msg = f'--n-align must be 1 or more, got {n_align}'
         raise InputError(msg)
-    if tracking_csv is None and not isinstance(estimate, Trajectory):
+    if tracking_csv is None and not isinstance(estimate, Trajectory) and Path(estimate).exists():
         _, tracking_csv = resolve_estimate(Path(estimate))
     gt = _as_trajectory(groundtruth, 'ground truth', stamp_scale)
     est = _as_trajectory(estimate, 'estimate', stamp_scale)
     name = label or est.name or 'estimate'
     where = str(est.path) if est.path else name
+    _check_indexed(gt, est, where)
 
     gt_ids, est_ids = _associate(gt, est, max_dt, t_offset)
     if not len(gt_ids):
@@ -694,13 +695,14 @@ def ate_session(
     *,
     groundtruth: Trajectory | Path | str,
     session: Path,
-    max_dt: float = 0.02,
+    max_dt: float = MAX_DT_S,
     t_offset: float = 0.0,
     align: Align = 'se3',
     n_align: int | None = None,
     delta: float = 1.0,
     delta_unit: DeltaUnit = 'm',
-    stamp_scale: float = 1.0,
+    stamp_scale: float | None = None,
+    allow_partial: bool = False,
 ) -> SessionAte:
     """``ate`` for every ``run_NN`` of a ``run-slam`` session, with median and spread.
 
@@ -708,7 +710,8 @@ def ate_session(
     then; that is part of the result), not raised.
 
     Raises:
-        InputError: Not a session, a bad ground truth, or no run could be evaluated.
+        InputError: Not a session, a ``.partial`` or ``.failed`` session without
+            ``allow_partial``, a bad ground truth, or no run could be evaluated.
 
     """
     session = Path(session)
@@ -716,6 +719,8 @@ def ate_session(
     if not runs:
         msg = f'{session}: no run_NN directories; pass a run-slam session directory'
         raise InputError(msg)
+    state = check_session_state(session, allow_partial=allow_partial)
+    total = runs_listed(runs[0].parent)
     gt = _as_trajectory(groundtruth, 'ground truth', stamp_scale)
     done: list[AteResult] = []
     failed: list[tuple[Path, str]] = []
@@ -739,4 +744,11 @@ def ate_session(
     if not done:
         msg = f'{session}: no run could be evaluated; first: {failed[0][1]}'
         raise InputError(msg)
-    return SessionAte(session=session, runs=done, failed=failed, summary=summarise(done))
+    return SessionAte(
+        session=session,
+        runs=done,
+        failed=failed,
+        summary=summarise(done),
+        state=state,
+        runs_total=max(total, len(runs)),
+    )
