@@ -278,11 +278,13 @@ def test_a_sequence_that_never_initialises_is_an_error_not_a_segfault(
 def test_a_dying_orbslam3_child_is_a_clean_error_with_its_log(
     small_sequence: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    """The child dies mid-sequence (an image that is not one): exit 1, the log's tail."""
+    """The child dies mid-sequence (a PNG whose header and end pass the pre-check but whose
+    pixel data is garbage): exit 1, the log's tail."""
     broken = tmp_path / 'broken'
     shutil.copytree(small_sequence, broken)
     victim = sorted((broken / 'rgb').iterdir())[40]
-    victim.write_bytes(b'not a png')
+    data = victim.read_bytes()
+    victim.write_bytes(data[:33] + bytes(len(data) - 45) + data[-12:])
     _fails(
         capsys,
         ['run-slam', str(broken), '--out', str(tmp_path / 'runs')],

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
+import signal
 import sys
+import threading
 from typing import TYPE_CHECKING
 
 from thermbench import __version__
@@ -25,7 +28,8 @@ from thermbench.cli import (
 from thermbench.errors import ThermbenchError
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Iterator, Sequence
+    from types import FrameType
 
 log = logging.getLogger('thermbench')
 
@@ -42,6 +46,31 @@ COMMANDS = (
     run,
     regress,
 )
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread like Ctrl-C, so that every command cleans up.
+
+    A ``KeyboardInterrupt`` on purpose: whatever ends child processes or removes partial
+    output on Ctrl-C does the same on ``kill`` (exit code 143 instead of 130).
+    """
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """SIGTERM raises ``Terminated`` in the main thread while the command runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -79,10 +108,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.run(args))
+        with _sigterm_raises():
+            return int(args.run(args))
     except ThermbenchError as err:
         print(f'thermbench {args.command}: error: {err}', file=sys.stderr)
         return err.exit_code
+    except Terminated:
+        print(f'thermbench {args.command}: interrupted (SIGTERM)', file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         print(f'thermbench {args.command}: interrupted', file=sys.stderr)
         return 130

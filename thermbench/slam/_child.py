@@ -25,28 +25,12 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from thermbench.io.tum import trajectory_text
+from thermbench.slam.frames import list_frames, read_image
 
 NEVER_INITIALISED = 3
-
-
-def _frames(job: dict[str, Any]) -> list[tuple[float, Path, Path | None]]:
-    seq = Path(job['sequence'])
-    frames: list[tuple[float, Path, Path | None]] = []
-    if job['mode'] == 'rgbd':
-        for line in (seq / 'associations.txt').read_text().splitlines():
-            parts = line.split()
-            if len(parts) >= 4 and not line.startswith('#'):
-                frames.append((float(parts[0]), seq / parts[1], seq / parts[3]))
-    else:
-        for line in (seq / 'rgb.txt').read_text().splitlines():
-            parts = line.split()
-            if len(parts) >= 2 and not line.startswith('#'):
-                frames.append((float(parts[0]), seq / parts[1], None))
-    return frames
 
 
 def main(job_path: str) -> int:
@@ -68,14 +52,15 @@ def main(job_path: str) -> int:
     with (run_dir / 'tracking.csv').open('w', newline='') as f:
         out = csv.writer(f)
         out.writerow(['stamp', 'state', 'tracked_points', 'ms'])
-        for stamp, image_path, depth_path in _frames(job):
-            image = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+        for frame in list_frames(Path(job['sequence']), job['mode']):
+            stamp, image_path, depth_path = frame.stamp_s, frame.image, frame.depth
+            image = read_image(image_path)
             if image is None:
                 msg = f'{image_path} is not a readable image'
                 raise SystemExit(msg)
             t0 = time.perf_counter()
             if depth_path is not None:
-                depth_png = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+                depth_png = read_image(depth_path)
                 if depth_png is None:
                     msg = f'{depth_path} is not a readable image'
                     raise SystemExit(msg)

@@ -10,7 +10,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
+
+if TYPE_CHECKING:
+    from thermbench.slam.process import Children
 
 Mode = Literal['rgbd', 'mono']
 
@@ -32,6 +35,8 @@ class SlamJob:
         run_dir: An existing, empty directory for everything the run writes.
         mode: ``rgbd`` (associations) or ``mono`` (rgb.txt only).
         timeout_s: Give up after this long (None: no limit).
+        children: The registry the child is started through, so that the caller can end
+            it (``run-slam`` on Ctrl-C); None: the run's own.
 
     """
 
@@ -41,6 +46,7 @@ class SlamJob:
     run_dir: Path
     mode: Mode = 'rgbd'
     timeout_s: float | None = None
+    children: Children | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass

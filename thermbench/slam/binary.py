@@ -55,13 +55,14 @@ from thermbench.slam.backend import (
     CAMERA_TRAJECTORY,
     KEYFRAME_TRAJECTORY,
     LOG,
+    Mode,
     SlamJob,
     SlamResult,
 )
 from thermbench.slam.process import (
     LOG_HEADER,
+    Children,
     describe_exit,
-    end_group,
     has_poses,
     log_tail,
     segfaulted,
@@ -156,6 +157,24 @@ class BinaryBackend:
     def __init__(self, executable: Path | None = None) -> None:
         self.executable = executable
 
+    def executable_for(self, mode: Mode) -> Path:
+        """The executable to run in ``mode``, checked (``run-slam`` asks before any run).
+
+        Raises:
+            InputError: It is missing, not an executable file, or the upstream example of
+                the other mode.
+
+        """
+        exe = resolve_executable(self.executable)
+        other = 'mono' if mode == 'rgbd' else 'rgbd'
+        if exe.name == _EXAMPLES[other]:
+            msg = (
+                f'{exe} is the {other} example but the run is {mode}; '
+                f'use {_EXAMPLES[mode]} or --mode {other}'
+            )
+            raise InputError(msg)
+        return exe
+
     def run(self, job: SlamJob) -> SlamResult:
         """Run the example on ``job`` in ``job.run_dir``; see the module doc for outcomes.
 
@@ -166,48 +185,27 @@ class BinaryBackend:
                 exit without one; the message ends with the log's last lines.
 
         """
-        exe = resolve_executable(self.executable)
-        other = 'mono' if job.mode == 'rgbd' else 'rgbd'
-        if exe.name == _EXAMPLES[other]:
-            msg = (
-                f'{exe} is the {other} example but the run is {job.mode}; '
-                f'use {_EXAMPLES[job.mode]} or --mode {other}'
-            )
-            raise InputError(msg)
+        exe = self.executable_for(job.mode)
         argv = [str(exe), *map(str, _check_inputs(job))]
         log = job.run_dir / LOG
         started = time.perf_counter()
         with log.open('wb') as out:
             out.write(f'{LOG_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
             out.flush()
+            children = job.children or Children()
             try:
-                proc = subprocess.Popen(
-                    argv,
-                    cwd=job.run_dir,
-                    stdin=subprocess.DEVNULL,
-                    stdout=out,
-                    stderr=subprocess.STDOUT,
-                    start_new_session=True,  # its own process group, to kill as a whole
-                )
+                proc = children.spawn(argv, out=out, cwd=job.run_dir)
             except OSError as err:  # e.g. a script whose interpreter does not exist
                 msg = f'cannot start {exe}: {err.strerror or err}; {_HOW_TO_FIX}'
                 raise InputError(msg) from None
             try:
-                returncode = proc.wait(timeout=job.timeout_s)
+                returncode = children.wait(proc, job.timeout_s)
             except subprocess.TimeoutExpired:
-                end_group(proc)
-                proc.wait()
                 msg = (
                     f'ORB-SLAM3 ({exe.name}) did not finish within {job.timeout_s:g} s and was '
                     f'stopped; log {log}: {log_tail(log)}'
                 )
                 raise ThermbenchError(msg) from None
-            except BaseException:  # Ctrl-C: take the whole group down with us
-                end_group(proc)
-                proc.wait()
-                raise
-            # Nothing it started (an X server, a helper) outlives the run.
-            end_group(proc)
         wall_s = time.perf_counter() - started
         return self._judge(job, exe, returncode, wall_s)
 

@@ -24,7 +24,7 @@ from thermbench.slam.backend import (
     SlamJob,
     SlamResult,
 )
-from thermbench.slam.process import describe_exit, end_group, log_tail
+from thermbench.slam.process import Children, describe_exit, has_poses, log_tail
 
 INSTALL_HINT = "pip install 'thermbench[orbslam3]'"
 
@@ -62,21 +62,17 @@ class EmbeddedBackend:
             )
         )
         log = job.run_dir / LOG
+        children = job.children or Children()
         start = time.perf_counter()
         with log.open('wb') as out:
-            child = subprocess.Popen(
+            child = children.spawn(
                 [sys.executable, '-m', 'thermbench.slam._child', str(spec)],
-                stdin=subprocess.DEVNULL,
-                stdout=out,
-                stderr=subprocess.STDOUT,
-                start_new_session=True,
+                out=out,
                 env={**os.environ, 'PYTHONUNBUFFERED': '1'},
             )
             try:
-                code = child.wait(timeout=job.timeout_s)
+                code = children.wait(child, job.timeout_s)
             except subprocess.TimeoutExpired:
-                end_group(child)
-                child.wait()
                 msg = (
                     f'ORB-SLAM3 did not finish within {job.timeout_s:g} s on {job.sequence}; '
                     f'raise --timeout. Log ({log}): {log_tail(log)}'
@@ -86,9 +82,7 @@ class EmbeddedBackend:
         trajectory = job.run_dir / CAMERA_TRAJECTORY
         keyframes = job.run_dir / KEYFRAME_TRAJECTORY
         tracking = job.run_dir / TRACKING_CSV
-        have = [
-            p if p.is_file() and p.stat().st_size > 0 else None for p in (trajectory, keyframes)
-        ]
+        have = [p if has_poses(p) else None for p in (trajectory, keyframes)]
         result = SlamResult(
             trajectory=have[0],
             keyframes=have[1],

@@ -1,17 +1,32 @@
-"""Running ORB-SLAM3 as a child process: its log, its exit, its process group.
+"""Running ORB-SLAM3 as a child process: its log, its exit, its process group, its end.
 
 Shared by the backends (``embedded`` runs a Python child around the wheel, ``binary`` a
 user's executable); what a run means is theirs to judge.
+
+Every child is started through a ``Children`` registry, in its own process group, and
+dies with its parent: on Linux the kernel sends it SIGKILL when the thread that started
+it ends (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of thermbench leaves no ORB-SLAM3
+writing into a session nobody will finish. Runs wait in worker threads, where Python never
+raises ``KeyboardInterrupt``; the main thread ends them with ``Children.cancel``, which
+also refuses every start after it.
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import ctypes.util
 import os
 import signal
 import subprocess
+import sys
+import threading
 import time
 from pathlib import Path
+from typing import IO, TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
 
 #: Log lines quoted in an error message.
 TAIL_LINES = 5
@@ -19,6 +34,9 @@ TAIL_LINES = 5
 #: traps SIGTERM to stop its X server and remove the server's lock file; SIGKILL first
 #: would leave both behind.
 TERM_GRACE_S = 2.0
+#: Seconds a process group gets between SIGTERM and SIGKILL when the user interrupts:
+#: every group is ended within 2 s of Ctrl-C or SIGTERM.
+CANCEL_GRACE_S = 1.0
 #: First line of a log that thermbench wrote itself: the command, to repeat it by hand.
 LOG_HEADER = '# thermbench ran: '
 
@@ -88,3 +106,128 @@ def end_group(proc: subprocess.Popen[bytes]) -> None:
             if not _group_alive(proc.pid):
                 return
             time.sleep(0.02)
+
+
+_PR_SET_PDEATHSIG = 1
+
+
+def _load_prctl() -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
+    # Looked up once, before any fork: the child may only call it, not load a library.
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
+    except OSError:
+        return None
+    return libc.prctl
+
+
+_PRCTL = _load_prctl()
+
+
+def _die_with_parent(parent: int) -> None:
+    """In the forked child, before exec: ask for SIGKILL when the parent thread ends."""
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the request took hold
+        os._exit(1)
+
+
+class Cancelled(Exception):  # noqa: N818 (a state, not an error: the user stopped the run)
+    """The run was cancelled (Ctrl-C, SIGTERM): no child may start, none is left."""
+
+
+class Children:
+    """The live ORB-SLAM3 process groups of one ``run-slam`` call, to end them all at once.
+
+    ``spawn`` from the thread that waits for the child (``PR_SET_PDEATHSIG`` fires when
+    the *thread* that forked ends, so that thread must live as long as the child).
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._live: set[subprocess.Popen[bytes]] = set()
+        self.cancelled = threading.Event()
+
+    def spawn(
+        self,
+        argv: Sequence[str],
+        *,
+        out: IO[bytes],
+        cwd: Path | None = None,
+        env: Mapping[str, str] | None = None,
+    ) -> subprocess.Popen[bytes]:
+        """Start ``argv`` in its own process group, stdout and stderr to ``out``.
+
+        Raises:
+            Cancelled: ``cancel`` was called; nothing was started.
+            OSError: The executable cannot be started.
+
+        """
+        parent = os.getpid()
+        with self._lock:  # a cancel either sees this child or stops it from starting
+            if self.cancelled.is_set():
+                raise Cancelled
+            proc = subprocess.Popen(
+                argv,
+                cwd=cwd,
+                stdin=subprocess.DEVNULL,
+                stdout=out,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,  # its own process group, to end as a whole
+                preexec_fn=lambda: _die_with_parent(parent),  # noqa: PLW1509 (async-signal-safe: one syscall)
+            )
+            self._live.add(proc)
+        return proc
+
+    def wait(self, proc: subprocess.Popen[bytes], timeout_s: float | None) -> int:
+        """Wait for ``proc``; then end what is left of its group and forget it.
+
+        Raises:
+            subprocess.TimeoutExpired: Not done within ``timeout_s``; the group is ended.
+            Cancelled: ``cancel`` ended it.
+
+        """
+        try:
+            code = proc.wait(timeout=timeout_s)
+        finally:
+            # Nothing it started (an X server, a helper) outlives the run; after a timeout
+            # or an exception this is where the group is stopped.
+            end_group(proc)
+            proc.wait()
+            with self._lock:
+                self._live.discard(proc)
+        if self.cancelled.is_set():
+            raise Cancelled
+        return code
+
+    def cancel(self, *, grace_s: float = CANCEL_GRACE_S) -> None:
+        """Refuse new children and end every live group: SIGTERM, ``grace_s``, SIGKILL."""
+        with self._lock:
+            self.cancelled.set()
+            live = list(self._live)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for proc in live:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(proc.pid, sig)
+            deadline = time.monotonic() + grace_s
+            while sig == signal.SIGTERM and time.monotonic() < deadline:
+                live = [p for p in live if p.poll() is None or _group_alive(p.pid)]
+                if not live:
+                    return
+                time.sleep(0.02)
+
+    def kill_now(self) -> None:
+        """SIGKILL every live group at once (a second Ctrl-C while ``cancel`` waits)."""
+        self.cancelled.set()
+        # No lock: this runs in a signal handler, maybe while the main thread holds it.
+        for _ in range(3):
+            with contextlib.suppress(RuntimeError):  # a worker forgot its child meanwhile
+                live = list(self._live)
+                break
+        else:
+            live = []
+        for proc in live:
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)

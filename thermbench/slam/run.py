@@ -11,7 +11,11 @@ so one run proves little) and leaves, KISS-ICP style::
                                          run.json
 
 A session is written as ``<timestamp>.partial`` and renamed when done; one whose runs all
-failed is renamed ``<timestamp>.failed`` and kept, logs and all, for a look.
+failed, or that was interrupted (Ctrl-C, SIGTERM: every ORB-SLAM3 child is ended first), is
+renamed ``<timestamp>.failed`` and kept, logs and all, for a look. A run is done only when
+its trajectory parses. Input problems (sequence, frames, settings, vocabulary, executable,
+options, an output that overlaps the input or cannot be written) are found before any run
+starts and leave no session behind.
 
 Tracking is counted honestly: a frame is tracked only if ORB-SLAM3 says OK *and* it has
 map points behind it (it says OK on frames with none), RECENTLY_LOST frames are counted
@@ -21,23 +25,29 @@ apart (their poses are in the trajectory), and lost segments and new maps are li
 from __future__ import annotations
 
 import csv
+import errno
 import hashlib
 import json
 import logging
+import math
+import os
 import shutil
+import signal
+import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import suppress
 from dataclasses import asdict, dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any, Literal
 
-import cv2
 import numpy as np
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.io.paths import check_output_apart
+from thermbench.io.tum import read_trajectory
 from thermbench.slam.backend import (
     KEYFRAME_TRAJECTORY,
     Backend,
@@ -45,6 +55,8 @@ from thermbench.slam.backend import (
     SlamJob,
     SlamResult,
 )
+from thermbench.slam.frames import check_frames, list_frames, listing_name
+from thermbench.slam.process import Cancelled, Children
 from thermbench.slam.settings import apply_overrides, parse_settings, validate_settings
 from thermbench.slam.vocabulary import check_vocabulary, default_vocabulary
 
@@ -106,14 +118,18 @@ class SessionReport:
 def check_sequence(sequence: Path, mode: Mode) -> tuple[int, int]:
     """Image size (width, height) of a TUM sequence, after checking it is one.
 
+    Every listed image (and depth image) is checked from its header (``check_frames``):
+    a file ORB-SLAM3 cannot read stops it mid-run.
+
     Raises:
-        InputError: Not a directory, no rgb.txt / associations.txt, no readable image.
+        InputError: Not a directory, no rgb.txt / associations.txt, a malformed line, a
+            listed file missing, not a whole PNG, or of another size.
 
     """
     if not sequence.is_dir():
         msg = f'{sequence} is not a directory; run-slam takes a TUM RGB-D sequence directory'
         raise InputError(msg)
-    listing = 'associations.txt' if mode == 'rgbd' else 'rgb.txt'
+    listing = listing_name(mode)
     if not (sequence / listing).is_file():
         hint = (
             'convert it with thermbench convert bag'
@@ -122,19 +138,7 @@ def check_sequence(sequence: Path, mode: Mode) -> tuple[int, int]:
         )
         msg = f'{sequence} is not a TUM RGB-D sequence (no {listing}); {hint}'
         raise InputError(msg)
-    first = next(
-        (
-            line.split()
-            for line in (sequence / listing).read_text().splitlines()
-            if line.strip() and not line.startswith('#')
-        ),
-        None,
-    )
-    image = cv2.imread(str(sequence / first[1]), cv2.IMREAD_UNCHANGED) if first else None
-    if image is None:
-        msg = f'{sequence}/{listing} lists no readable image'
-        raise InputError(msg)
-    return int(image.shape[1]), int(image.shape[0])
+    return check_frames(list_frames(sequence, mode), sequence / listing)
 
 
 def resolve_settings(
@@ -158,7 +162,12 @@ def resolve_settings(
             'orbslam3_configs/)'
         )
         raise InputError(msg)
-    text = apply_overrides(path.read_text(), overrides)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as err:
+        msg = f'{path}: cannot read the ORB-SLAM3 settings ({err})'
+        raise InputError(msg) from None
+    text = apply_overrides(text, overrides, source=str(path))
     validate_settings(
         parse_settings(text, source=str(path)),
         image_size=image_size,
@@ -256,11 +265,14 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def make_backend(name: BackendName, *, orbslam3_bin: Path | None = None) -> Backend:
-    """The backend called ``name``.
+def make_backend(
+    name: BackendName, *, orbslam3_bin: Path | None = None, mode: Mode = 'rgbd'
+) -> Backend:
+    """The backend called ``name``, checked for ``mode`` before any run.
 
     Raises:
-        InputError: Unknown name, the extra or the binary missing.
+        InputError: Unknown name, the extra missing, the binary missing, not executable or
+            the example of the other mode.
 
     """
     if name == 'embedded':
@@ -270,7 +282,9 @@ def make_backend(name: BackendName, *, orbslam3_bin: Path | None = None) -> Back
     if name == 'binary':
         from thermbench.slam.binary import BinaryBackend
 
-        return BinaryBackend(orbslam3_bin)
+        binary = BinaryBackend(orbslam3_bin)
+        binary.executable_for(mode)
+        return binary
     msg = f'unknown backend {name!r}; choose embedded or binary'
     raise InputError(msg)
 
@@ -292,9 +306,12 @@ def run_slam(
     """Run ORB-SLAM3 ``runs`` times on ``sequence``; see the module docstring.
 
     Raises:
-        InputError: Bad sequence, settings, vocabulary, options or backend.
+        InputError: Bad sequence, settings, vocabulary, options or backend; an output that
+            overlaps the sequence, or that cannot be written (read-only, disk full).
         ThermbenchError: Every run failed (the first failure's message, and where the
             session's logs are).
+        KeyboardInterrupt: Interrupted; every ORB-SLAM3 child has been ended and the
+            session renamed ``.failed``.
 
     """
     if runs < 1 or jobs < 1:
@@ -303,79 +320,295 @@ def run_slam(
     if mode not in ('rgbd', 'mono'):
         msg = f'--mode {mode!r}: choose rgbd or mono'
         raise InputError(msg)
+    if timeout_s is not None and not timeout_s > 0:  # NaN too
+        msg = f'--timeout must be more than 0 seconds, got {timeout_s:g}'
+        raise InputError(msg)
+    if timeout_s is not None and math.isinf(timeout_s):
+        timeout_s = None
     size = check_sequence(sequence, mode)
     text = resolve_settings(sequence, settings, overrides or [], image_size=size, mode=mode)
     vocab = resolve_vocabulary(vocabulary)
-    impl = make_backend(backend, orbslam3_bin=orbslam3_bin)
-
-    name = sequence.resolve().name
-    stamp = time.strftime('%Y%m%d-%H%M%S')
+    impl = make_backend(backend, orbslam3_bin=orbslam3_bin, mode=mode)
+    # The session's folder name is the sequence's, in text ORB-SLAM3 can take as a path.
+    name = os.fsencode(sequence.resolve().name).decode('utf-8', 'replace')
     parent = out_root / name
-    final = parent / stamp
-    suffix = 1
-    while final.exists() or final.with_name(final.name + '.partial').exists():
-        suffix += 1
-        final = parent / f'{stamp}-{suffix}'
-    partial = final.with_name(final.name + '.partial')
-    partial.mkdir(parents=True)
-    settings_path = partial / 'settings.yaml'
-    settings_path.write_text(text)
+    check_output_apart(parent, [sequence], what=f'--out {out_root}: the session folder')
+    if impl.name == 'embedded':
+        _check_utf8(vocab, what='--vocab')
+        _check_utf8(out_root.resolve(), what='--out')
 
-    def one(index: int) -> RunReport:
-        run_dir = partial / f'run_{index:02d}'
-        run_dir.mkdir()
-        job = SlamJob(
+    partial, final, made = _new_session(parent)
+    try:
+        settings_path = partial / 'settings.yaml'
+        _write(settings_path, text)
+        context = _Session(
             sequence=sequence,
+            partial=partial,
+            final=final,
             settings=settings_path,
             vocabulary=vocab,
-            run_dir=run_dir,
             mode=mode,
             timeout_s=timeout_s,
+            backend=impl,
         )
-        report = RunReport(index=index, run_dir=str(final / run_dir.name), ok=False)
-        started = time.perf_counter()
-        result: SlamResult | None = None
-        try:
-            result = impl.run(job)
-            report.ok = True
-            report.warnings = result.warnings
-        except ThermbenchError as err:
-            report.error = str(err).replace(str(partial), str(final))
-        report.wall_s = time.perf_counter() - started
-        report.tracking = tally_tracking(run_dir)
-        (run_dir / 'run.json').write_text(
-            json.dumps(
-                {
-                    'backend': impl.name,
-                    'versions': _versions(impl.name),
-                    'sequence': str(sequence),
-                    'mode': mode,
-                    'vocabulary': str(vocab),
-                    'vocabulary_sha256': _sha256(vocab),
-                    'returncode': result.returncode if result else None,
-                    **asdict(report),
-                },
-                indent=2,
-                default=str,
-            )
+        reports = _run_all(context, runs=runs, jobs=jobs)
+        session = SessionReport(
+            session_dir=final, sequence=str(sequence), backend=impl.name, runs=reports
         )
-        return report
-
-    with ThreadPoolExecutor(min(jobs, runs)) as pool:
-        reports = list(pool.map(one, range(1, runs + 1)))
-    session = SessionReport(
-        session_dir=final, sequence=str(sequence), backend=impl.name, runs=reports
-    )
-    (partial / 'summary.json').write_text(json.dumps(_summary(session), indent=2, default=str))
+        _write(partial / 'summary.json', json.dumps(_summary(session), indent=2, default=str))
+    except InputError:
+        # An output that cannot be written, or an input a run found bad: nothing worth
+        # keeping, and a full disk gets its space back.
+        shutil.rmtree(partial, ignore_errors=True)
+        for folder in made:
+            with suppress(OSError):
+                folder.rmdir()  # only if empty: another run may have used it meanwhile
+        raise
+    except BaseException:
+        _set_aside(partial, final)
+        raise
     if not session.succeeded:
-        failed = final.with_name(final.name + '.failed')
-        partial.rename(failed)
+        failed = _set_aside(partial, final)
         first = reports[0].error or 'unknown failure'
         msg = f'{first.replace(str(final), str(failed))} (all {runs} run(s) failed; see {failed})'
         raise ThermbenchError(msg)
-    partial.rename(final)
+    try:
+        partial.rename(final)
+    except OSError as err:
+        msg = (
+            f'cannot publish the session {final} ({err.strerror or err}); its runs are in {partial}'
+        )
+        raise InputError(msg) from None
     _point_latest(parent, final)
     return session
+
+
+#: Below this much free space, a failed run is put down to the disk, not to ORB-SLAM3.
+_DISK_FULL_BYTES = 1 << 20
+
+
+def _write_error(path: Path, err: OSError) -> InputError:
+    remedy = 'free some space or ' if err.errno in (errno.ENOSPC, errno.EDQUOT) else ''
+    msg = f'cannot write {path} ({err.strerror or err}); {remedy}choose another --out'
+    return InputError(msg)
+
+
+def _write(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding='utf-8')
+    except OSError as err:
+        raise _write_error(path, err) from None
+
+
+def _check_utf8(path: Path, *, what: str) -> None:
+    try:
+        os.fsencode(path).decode('utf-8')
+    except UnicodeDecodeError:
+        msg = (
+            f'{what} {path} is not valid UTF-8, which the embedded ORB-SLAM3 needs for its '
+            'paths; rename it or use --backend binary'
+        )
+        raise InputError(msg) from None
+
+
+def _new_session(parent: Path) -> tuple[Path, Path, list[Path]]:
+    """A new, empty ``<timestamp>.partial`` under ``parent``, the name it will get, and the
+    folders above it that were made for it (to remove if the session is given up).
+
+    Raises:
+        InputError: ``parent`` cannot be written.
+
+    """
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    made = [p for p in (parent, *parent.parents) if not p.exists()]
+    for suffix in range(1, 1000):
+        final = parent / (stamp if suffix == 1 else f'{stamp}-{suffix}')
+        taken = [final.with_name(final.name + s) for s in ('', '.partial', '.failed')]
+        if any(p.exists() or p.is_symlink() for p in taken):
+            continue
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            taken[1].mkdir()
+        except FileExistsError:
+            continue  # another run-slam took this name in the same second
+        except OSError as err:
+            msg = (
+                f'cannot create a session under {parent} ({err.strerror or err}); choose '
+                'another --out'
+            )
+            raise InputError(msg) from None
+        return taken[1], final, made
+    msg = f'{parent} holds 999 sessions started at {stamp}; choose another --out'
+    raise InputError(msg)
+
+
+def _set_aside(partial: Path, final: Path) -> Path:
+    """Rename a session that did not finish ``<timestamp>.failed`` (or leave it partial)."""
+    failed = final.with_name(final.name + '.failed')
+    try:
+        partial.rename(failed)
+    except OSError:
+        return partial
+    return failed
+
+
+@dataclass(frozen=True)
+class _Session:
+    """What every run of one session shares."""
+
+    sequence: Path
+    partial: Path
+    final: Path
+    settings: Path
+    vocabulary: Path
+    mode: Mode
+    timeout_s: float | None
+    backend: Backend
+
+
+def _run_all(session: _Session, *, runs: int, jobs: int) -> list[RunReport]:
+    """Every run, ``jobs`` at a time, in worker threads.
+
+    Python raises ``KeyboardInterrupt`` (and the CLI's SIGTERM exception) only in the
+    main thread, which here waits for the results; then every child is ended before the
+    exception goes on, and no run starts after it.
+    """
+    children = Children()
+    pool = ThreadPoolExecutor(min(jobs, runs))
+    futures: list[Future[RunReport]] = []
+    try:
+        for index in range(1, runs + 1):
+            futures.append(pool.submit(_one_run, session, index, children))
+        reports = [f.result() for f in futures]
+    except BaseException:
+        _cancel(children, pool)
+        raise
+    pool.shutdown()
+    return reports
+
+
+def _cancel(children: Children, pool: ThreadPoolExecutor) -> None:
+    """End every child (SIGTERM, then SIGKILL) and wait for the workers to notice."""
+    handlers: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        # Another Ctrl-C meanwhile means "now": SIGKILL, and no exception in the cleanup.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            handlers[sig] = signal.signal(sig, lambda *_: children.kill_now())
+    try:
+        children.cancel()
+        pool.shutdown(wait=True, cancel_futures=True)
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+
+
+def _one_run(session: _Session, index: int, children: Children) -> RunReport:
+    """Run ORB-SLAM3 once in ``run_<index>`` and judge it.
+
+    Raises:
+        Cancelled: The session was interrupted.
+        InputError: The run cannot start or its results cannot be written (disk full).
+
+    """
+    if children.cancelled.is_set():
+        raise Cancelled
+    run_dir = session.partial / f'run_{index:02d}'
+    try:
+        run_dir.mkdir()
+    except OSError as err:
+        raise _write_error(run_dir, err) from None
+    job = SlamJob(
+        sequence=session.sequence,
+        settings=session.settings,
+        vocabulary=session.vocabulary,
+        run_dir=run_dir,
+        mode=session.mode,
+        timeout_s=session.timeout_s,
+        children=children,
+    )
+    report = RunReport(index=index, run_dir=str(session.final / run_dir.name), ok=False)
+    started = time.perf_counter()
+    result: SlamResult | None = None
+    try:
+        result = session.backend.run(job)
+        _check_trajectory(result)
+        report.ok = True
+        report.warnings = result.warnings
+    except (Cancelled, InputError):
+        raise
+    except ThermbenchError as err:
+        report.error = str(err).replace(str(session.partial), str(session.final))
+    except OSError as err:
+        raise _write_error(Path(err.filename or run_dir), err) from None
+    if children.cancelled.is_set():
+        raise Cancelled
+    if not report.ok:
+        _check_disk(run_dir)
+    report.wall_s = time.perf_counter() - started
+    try:
+        report.tracking = tally_tracking(run_dir)
+    except OSError as err:
+        raise _write_error(run_dir / 'tracking.csv', err) from None
+    vocab = session.vocabulary
+    _write(
+        run_dir / 'run.json',
+        json.dumps(
+            {
+                'backend': session.backend.name,
+                'versions': _versions(session.backend.name),
+                'sequence': str(session.sequence),
+                'mode': session.mode,
+                'vocabulary': str(vocab),
+                'vocabulary_sha256': _sha256(vocab),
+                'returncode': result.returncode if result else None,
+                **asdict(report),
+            },
+            indent=2,
+            default=str,
+        ),
+    )
+    return report
+
+
+def _check_trajectory(result: SlamResult) -> None:
+    """A run is done only when its trajectory parses and holds a pose.
+
+    Raises:
+        ThermbenchError: The trajectory is missing, malformed or empty (a failed run).
+
+    """
+    path = result.trajectory
+    if path is None:
+        msg = 'ORB-SLAM3 wrote no trajectory'
+        raise ThermbenchError(msg)
+    try:
+        stamps, _ = read_trajectory(path)
+    except InputError as err:
+        msg = f'ORB-SLAM3 wrote a trajectory that does not parse: {err}'
+        raise ThermbenchError(msg) from None
+    if not len(stamps):
+        msg = f'ORB-SLAM3 wrote a trajectory without poses: {path}'
+        raise ThermbenchError(msg)
+
+
+def _check_disk(run_dir: Path) -> None:
+    """A failed run on a full disk is the disk's fault: say so (exit 2), not ORB-SLAM3's.
+
+    Raises:
+        InputError: Less than ``_DISK_FULL_BYTES`` free where the run wrote.
+
+    """
+    try:
+        st = os.statvfs(run_dir)
+    except OSError:
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < _DISK_FULL_BYTES:
+        msg = (
+            f'no space left for ORB-SLAM3 to write its results in {run_dir} ({free // 1024} '
+            'KiB free); free some space or choose another --out'
+        )
+        raise InputError(msg)
 
 
 def _summary(session: SessionReport) -> dict[str, Any]:
@@ -410,4 +643,4 @@ def _point_latest(parent: Path, final: Path) -> None:
         # No symlinks here (some file systems): a text file says where the latest is.
         if link.is_dir() and not link.is_symlink():
             shutil.rmtree(link)
-        link.with_suffix('.txt').write_text(final.name + '\n')
+        _write(link.with_suffix('.txt'), final.name + '\n')

@@ -524,28 +524,35 @@ def _replace_line(text: str, key: str, formatted: str) -> str:
 
 
 @overload
-def apply_overrides(settings: str, overrides: Iterable[str]) -> str: ...
+def apply_overrides(
+    settings: str, overrides: Iterable[str], *, source: str = '<settings>'
+) -> str: ...
 @overload
-def apply_overrides(settings: Settings, overrides: Iterable[str]) -> Settings: ...
-def apply_overrides(settings: str | Settings, overrides: Iterable[str]) -> str | Settings:
+def apply_overrides(
+    settings: Settings, overrides: Iterable[str], *, source: str = '<settings>'
+) -> Settings: ...
+def apply_overrides(
+    settings: str | Settings, overrides: Iterable[str], *, source: str = '<settings>'
+) -> str | Settings:
     """Apply ``KEY=VALUE`` overrides, writing each value in the type ORB-SLAM3 wants.
 
     ``Camera1.fx=450`` becomes ``450.0``; ``ORBextractor.nFeatures=1500.5`` is refused. Text
     keeps its comments and order (the key's line is rewritten, a new key appended); a dict
-    is returned as a new dict.
+    is returned as a new dict. ``source`` names the text in messages (its file).
 
     Raises:
-        InputError: An override that is not ``KEY=VALUE`` or whose value has the wrong type.
+        InputError: An override that is not ``KEY=VALUE`` or whose value has the wrong type;
+            text that is not OpenCV YAML.
 
     """
     items = [_parse_override(o) for o in overrides]
     if isinstance(settings, str):
         text = settings
         for key, raw in items:
-            current = parse_settings(text).get(key)
+            current = parse_settings(text, source=source).get(key)
             value = _override_value(key, raw, current)
             text = _replace_line(text, key, _format(value, KINDS.get(key)))
-        parse_settings(text)  # the result must still be valid YAML
+        parse_settings(text, source=source)  # the result must still be valid YAML
         return text
     out: Settings = dict(settings)
     for key, raw in items:
