@@ -1,0 +1,398 @@
+"""Real trajectory files are evaluated as evo evaluates them, or refused with the flag.
+
+Every number is compared with evo's own API (``file_interface`` readers,
+``sync.associate_trajectories`` at evo's default ``max_diff``, ``metrics.APE``) on the
+same files: repeated stamps (as in the TUM RGB-D benchmark's ground truth), unsorted
+stamps, EuRoC/ASL CSV, nanoseconds in one file and seconds in the other, KITTI pose files
+and pose topics inside bags.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pytest
+from evo.core import metrics, sync
+from evo.core.trajectory import PosePath3D, PoseTrajectory3D
+from evo.tools import file_interface
+from scipy.spatial.transform import Rotation
+
+from thermbench.cli import main as cli
+from thermbench.errors import InputError
+from thermbench.evaluation.trajectory import Trajectory, ate
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+from test_evaluation_trajectory import make_gt, orbslam_like, write
+
+
+def read_trajectory(path: Path, **options: object) -> Trajectory:
+    # Imported here so that each test, not the module, fails where the reader is missing.
+    from thermbench.evaluation.formats import read_trajectory as read
+
+    return read(path, **options)  # type: ignore[arg-type]
+
+
+def _evo_ape(
+    gt: PoseTrajectory3D | PosePath3D,
+    est: PoseTrajectory3D | PosePath3D,
+    *,
+    align: str = 'se3',
+    max_diff: float | None = 0.01,
+) -> tuple[float, int]:
+    """evo_ape's translation RMSE and matched poses (``max_diff`` None: no sync, KITTI)."""
+    if max_diff is not None:
+        assert isinstance(gt, PoseTrajectory3D) and isinstance(est, PoseTrajectory3D)
+        gt, est = sync.associate_trajectories(gt, est, max_diff=max_diff)
+    est = copy.deepcopy(est)
+    if align in ('se3', 'sim3'):
+        est.align(gt, correct_scale=align == 'sim3')
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((gt, est))
+    return float(ape.get_statistic(metrics.StatisticsType.rmse)), gt.num_poses
+
+
+def _ours(gt: Path | str, est: Path | str, **options: object) -> tuple[float, int]:
+    r = ate(groundtruth=gt, estimate=est, **options)  # type: ignore[arg-type]
+    return r.translation.rmse, r.coverage.matched
+
+
+def _mocap(n: int = 1000, rate_hz: float = 100.0) -> Trajectory:
+    """Motion-capture-like ground truth: 100 Hz, the shape of make_gt."""
+    return make_gt(n=n, period=1.0 / rate_hz)
+
+
+def _camera(gt: Trajectory, *, seed: int = 1, every: int = 3) -> Trajectory:
+    """A 33 Hz estimate of the ground truth, in another frame, noisy, stamps jittered."""
+    est = orbslam_like(gt, seed=seed, scale=1.0)
+    keep = slice(0, None, every)
+    return Trajectory(est.stamps_s[keep], est.xyz[keep], est.quat_xyzw[keep], 'est')
+
+
+def _warnings(caplog: pytest.LogCaptureFixture) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+
+
+# --- repeated and unsorted stamps ------------------------------------------------------
+
+
+def test_repeated_stamps_with_other_poses_give_evos_rmse_with_one_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # The TUM RGB-D benchmark's ground truth repeats a stamp with another pose now and
+    # then (4 decimals at 100+ Hz); evo keeps both lines.
+    gt = _mocap()
+    stamps = gt.stamps_s.copy()
+    stamps[1::7] = stamps[0:-1:7][: len(stamps[1::7])]  # every 7th pose takes its predecessor's
+    gt_file = write(tmp_path / 'groundtruth.txt', Trajectory(stamps, gt.xyz, gt.quat_xyzw))
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    with caplog.at_level(logging.WARNING):
+        ours = _ours(gt_file, est_file)
+    ref = _evo_ape(
+        file_interface.read_tum_trajectory_file(gt_file),
+        file_interface.read_tum_trajectory_file(est_file),
+    )
+    assert ours[1] == ref[1]
+    assert ours[0] == pytest.approx(ref[0], abs=1e-12)
+    warned = _warnings(caplog)
+    assert len(warned) == 1 and 'repeat with another pose: kept, as evo keeps them' in warned[0]
+
+
+def test_repeated_stamps_are_not_refused_by_the_cli(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    gt_file = tmp_path / 'gt.txt'
+    gt_file.write_text(
+        '1.0 0 0 0 0 0 0 1\n1.0 0.01 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 1 1 0 0 0 0 1\n'
+    )
+    est = tmp_path / 'est.txt'
+    est.write_text('1.0 0 0 0 0 0 0 1\n2.0 1 0 0 0 0 0 1\n3.0 1 1 0 0 0 0 1\n')
+    assert cli.main(['ate', str(gt_file), str(est)]) == 0
+    assert capsys.readouterr().out.splitlines()[1].split()[1] == '3'
+
+
+def test_unsorted_stamps_are_sorted_with_a_warning_and_give_evos_rmse(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    gt = _mocap()
+    est = _camera(gt)
+    order = np.arange(len(est))
+    rng = np.random.default_rng(0)
+    swap = rng.choice(len(est) - 1, 20, replace=False)
+    order[swap], order[swap + 1] = order[swap + 1], order[swap]
+    shuffled = Trajectory(est.stamps_s[order], est.xyz[order], est.quat_xyzw[order])
+    gt_file = write(tmp_path / 'gt.txt', gt)
+    est_file = write(tmp_path / 'est.txt', shuffled)
+    for align in ('se3', 'sim3', 'none'):
+        caplog.clear()
+        with caplog.at_level(logging.WARNING):
+            ours = _ours(gt_file, est_file, align=align)
+        ref = _evo_ape(
+            file_interface.read_tum_trajectory_file(gt_file),
+            file_interface.read_tum_trajectory_file(est_file),
+            align=align,
+        )
+        assert ours[1] == ref[1]
+        assert ours[0] == pytest.approx(ref[0], abs=1e-9), align
+        warned = _warnings(caplog)
+        assert len(warned) == 1 and 'step back: sorted' in warned[0]
+    assert np.all(np.diff(read_trajectory(est_file).stamps_s) >= 0)
+
+
+def test_default_max_dt_is_evos(tmp_path: Path) -> None:
+    gt = _mocap(rate_hz=30.0, n=400)
+    est = orbslam_like(gt, seed=2, scale=1.0)
+    rng = np.random.default_rng(5)
+    late = Trajectory(est.stamps_s + rng.uniform(-0.016, 0.016, len(est)), est.xyz, est.quat_xyzw)
+    gt_file, est_file = write(tmp_path / 'gt.txt', gt), write(tmp_path / 'est.txt', late)
+    ours = _ours(gt_file, est_file)
+    ref = _evo_ape(
+        file_interface.read_tum_trajectory_file(gt_file),
+        file_interface.read_tum_trajectory_file(est_file),
+        max_diff=0.01,  # evo_ape's --t_max_diff default
+    )
+    assert ours[1] == ref[1] < len(gt)  # 0.02 s would match more
+    assert ours[0] == pytest.approx(ref[0], abs=1e-12)
+
+
+def test_help_says_the_default_max_dt_is_evos(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        cli.main(['ate', '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert "default 0.01 s, evo's default" in text
+    assert 'Where thermbench reads differently from evo' in text
+
+
+# --- EuRoC / ASL CSV -------------------------------------------------------------------
+
+EUROC_HEADER = (
+    '#timestamp [ns], p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], '
+    'q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], '
+    'b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], '
+    'b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]'
+)
+
+
+def _write_euroc(path: Path, t: Trajectory, *, header: bool = True, columns: int = 17) -> Path:
+    ns = np.round(t.stamps_s * 1e9).astype(np.int64)
+    rng = np.random.default_rng(3)
+    lines = [EUROC_HEADER] if header else []
+    for s, p, q in zip(ns, t.xyz, t.quat_xyzw, strict=True):
+        extra = rng.normal(0, 1, columns - 8)
+        row = [str(s), *(f'{v:.9f}' for v in (*p, q[3], q[0], q[1], q[2], *extra))]
+        lines.append(','.join(row))
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+@pytest.mark.parametrize('how', ['auto', 'flag'])
+def test_euroc_csv_is_read_by_its_header_as_evo_reads_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], how: str
+) -> None:
+    gt = _mocap()
+    gt_file = _write_euroc(tmp_path / 'data.csv', gt)
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    ref = _evo_ape(
+        file_interface.read_euroc_csv_trajectory(gt_file),
+        file_interface.read_tum_trajectory_file(est_file),
+    )
+    extra = ['--gt-format', 'euroc'] if how == 'flag' else []
+    json_file = tmp_path / 'ate.json'
+    assert cli.main(['ate', str(gt_file), str(est_file), '--json', str(json_file), *extra]) == 0
+    import json
+
+    data = json.loads(json_file.read_text())['estimates'][0]
+    assert data['coverage']['matched'] == ref[1]
+    assert data['translation']['rmse'] == pytest.approx(ref[0], abs=1e-12)
+    assert capsys.readouterr().err == ''  # the header says ns: no warning
+
+
+def test_a_header_in_another_order_is_read_by_its_names(tmp_path: Path) -> None:
+    gt = _mocap(n=200)
+    path = tmp_path / 'gt.csv'
+    rows = ['# qw, qx, qy, qz, timestamp [s], x, y, z']
+    rows += [
+        ','.join(f'{v:.9f}' for v in (q[3], q[0], q[1], q[2], s, *p))
+        for s, p, q in zip(gt.stamps_s, gt.xyz, gt.quat_xyzw, strict=True)
+    ]
+    path.write_text('\n'.join(rows) + '\n')
+    t = read_trajectory(path)
+    np.testing.assert_allclose(t.stamps_s, gt.stamps_s, atol=1e-6)
+    np.testing.assert_allclose(t.xyz, gt.xyz, atol=1e-8)
+    np.testing.assert_allclose(np.abs(np.sum(t.quat_xyzw * gt.quat_xyzw, axis=1)), 1, atol=1e-8)
+
+
+def test_an_eight_column_csv_without_header_is_refused_with_the_remedy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    gt = _mocap(n=300)
+    gt_file = _write_euroc(tmp_path / 'gt.csv', gt, header=False, columns=8)
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    assert cli.main(['ate', str(gt_file), str(est_file)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert 'quaternion order' in err[0] and '--gt-format tum or --gt-format euroc' in err[0]
+    # Said so, it is read as evo's EuRoC reader reads it.
+    ref = _evo_ape(
+        file_interface.read_euroc_csv_trajectory(gt_file),
+        file_interface.read_tum_trajectory_file(est_file),
+    )
+    t = read_trajectory(gt_file, fmt='euroc')
+    assert _ours(t, est_file)[0] == pytest.approx(ref[0], abs=1e-12)
+
+
+def test_a_tum_file_with_commas_is_read_when_said_so(tmp_path: Path) -> None:
+    gt = _mocap(n=300)
+    path = tmp_path / 'gt.csv'
+    np.savetxt(path, np.c_[gt.stamps_s, gt.xyz, gt.quat_xyzw], fmt='%.9f', delimiter=',')
+    with pytest.raises(InputError, match='quaternion order'):
+        read_trajectory(path)
+    np.testing.assert_allclose(read_trajectory(path, fmt='tum').quat_xyzw, gt.quat_xyzw, atol=1e-8)
+
+
+# --- nanoseconds and seconds -----------------------------------------------------------
+
+
+@pytest.mark.parametrize('which', ['gt', 'est'])
+def test_nanoseconds_in_one_file_and_seconds_in_the_other_are_each_scaled(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], which: str
+) -> None:
+    gt = _mocap()
+    est = _camera(gt)
+
+    def ns(t: Trajectory) -> Trajectory:
+        return Trajectory(np.round(t.stamps_s * 1e9), t.xyz, t.quat_xyzw)
+
+    gt_file = write(tmp_path / 'gt.txt', ns(gt) if which == 'gt' else gt)
+    est_file = write(tmp_path / 'est.txt', ns(est) if which == 'est' else est)
+    evo_gt = file_interface.read_tum_trajectory_file(gt_file)
+    evo_est = file_interface.read_tum_trajectory_file(est_file)
+    scaled = evo_gt if which == 'gt' else evo_est
+    scaled.timestamps = scaled.timestamps / 1e9
+    ref = _evo_ape(evo_gt, evo_est)
+    assert _ours(gt_file, est_file)[0] == pytest.approx(ref[0], abs=1e-12)
+    assert cli.main(['ate', str(gt_file), str(est_file)]) == 0
+    assert capsys.readouterr().out.splitlines()[1].split()[1] == str(ref[1])
+    # Explicit per-file scales say the same; the shared one still scales both.
+    flag = f'--{which}-stamp-scale'
+    assert cli.main(['ate', str(gt_file), str(est_file), flag, '1e-9']) == 0
+    assert capsys.readouterr().out.splitlines()[1].split()[1] == str(ref[1])
+    assert cli.main(['ate', str(gt_file), str(est_file), '--stamp-scale', '1e-9']) == 2
+    assert 'no pose within' in capsys.readouterr().err
+
+
+def test_an_explicit_scale_that_keeps_nanoseconds_names_its_flag(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    gt = _mocap(n=300)
+    gt_file = write(tmp_path / 'gt.txt', Trajectory(gt.stamps_s * 1e9, gt.xyz, gt.quat_xyzw))
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    assert cli.main(['ate', str(gt_file), str(est_file), '--gt-stamp-scale', '1']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'pass --gt-stamp-scale 1e-9' in err[0]
+
+
+# --- KITTI -----------------------------------------------------------------------------
+
+
+def _write_kitti(path: Path, t: Trajectory) -> Path:
+    mats = np.tile(np.eye(4), (len(t), 1, 1))
+    mats[:, :3, :3] = Rotation.from_quat(t.quat_xyzw).as_matrix()
+    mats[:, :3, 3] = t.xyz
+    np.savetxt(path, mats[:, :3, :].reshape(len(t), 12), fmt='%.9e')
+    return path
+
+
+@pytest.mark.parametrize('align', ['se3', 'sim3', 'none'])
+def test_kitti_files_match_by_index_as_evo_ape_kitti(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], align: str
+) -> None:
+    gt = make_gt(n=300)
+    gt_file = _write_kitti(tmp_path / 'gt.txt', gt)
+    est_file = _write_kitti(tmp_path / 'est.txt', orbslam_like(gt, scale=0.7))
+    ref = _evo_ape(
+        file_interface.read_kitti_poses_file(gt_file),
+        file_interface.read_kitti_poses_file(est_file),
+        align=align,
+        max_diff=None,
+    )
+    json_file = tmp_path / f'{align}.json'
+    argv = ['ate', str(gt_file), str(est_file), '--format', 'kitti', '--align', align]
+    assert cli.main([*argv, '--json', str(json_file)]) == 0
+    import json
+
+    data = json.loads(json_file.read_text())['estimates'][0]
+    assert data['coverage']['matched'] == ref[1] == len(gt)
+    assert data['translation']['rmse'] == pytest.approx(ref[0], abs=1e-9)
+
+
+def test_kitti_with_times_matches_a_stamped_ground_truth(tmp_path: Path) -> None:
+    gt = _mocap()
+    est = _camera(gt)
+    gt_file = write(tmp_path / 'gt.txt', gt)
+    est_file = _write_kitti(tmp_path / 'est_kitti.txt', est)
+    times = tmp_path / 'times.txt'
+    np.savetxt(times, est.stamps_s, fmt='%.9f')
+    tum_file = write(tmp_path / 'est.txt', est)
+    ref = _evo_ape(
+        file_interface.read_tum_trajectory_file(gt_file),
+        file_interface.read_tum_trajectory_file(tum_file),
+    )
+    t = read_trajectory(est_file, fmt='kitti', times=times)
+    ours = _ours(gt_file, t)
+    assert ours[1] == ref[1]
+    assert ours[0] == pytest.approx(ref[0], abs=1e-7)  # KITTI files hold rotations to 9 digits
+
+
+@pytest.mark.parametrize(
+    ('case', 'message'),
+    [
+        ('no flag', '--est-format kitti (--format kitti for both files)'),
+        ('no times', 'pass --times FILE'),
+        ('counts', 'need as many each'),
+        ('times count', 'one each'),
+    ],
+)
+def test_kitti_problems_are_one_line_with_the_remedy(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str, message: str
+) -> None:
+    gt = make_gt(n=300)
+    kitti_gt = _write_kitti(tmp_path / 'gt_kitti.txt', gt)
+    kitti_est = _write_kitti(tmp_path / 'est_kitti.txt', gt)
+    tum_gt = write(tmp_path / 'gt.txt', gt)
+    times = tmp_path / 'times.txt'
+    np.savetxt(times, gt.stamps_s[:10], fmt='%.9f')
+    argv = {
+        'no flag': [str(tum_gt), str(kitti_est)],
+        'no times': [str(tum_gt), str(kitti_est), '--est-format', 'kitti'],
+        'counts': [
+            str(kitti_gt),
+            str(_write_kitti(tmp_path / 'short.txt', make_gt(n=200))),
+            '--format',
+            'kitti',
+        ],
+        'times count': [
+            str(tum_gt),
+            str(kitti_est),
+            '--est-format',
+            'kitti',
+            '--times',
+            str(times),
+        ],
+    }[case]
+    assert cli.main(['ate', *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_format_png_and_pdf_still_choose_the_figure_format(tmp_path: Path) -> None:
+    gt = make_gt(n=300)
+    gt_file = write(tmp_path / 'gt.txt', gt)
+    est_file = write(tmp_path / 'est.txt', orbslam_like(gt, scale=1.0))
+    argv = ['ate', str(gt_file), str(est_file), '--plot', str(tmp_path / 'f'), '--format', 'pdf']
+    assert cli.main(argv) == 0
+    assert (tmp_path / 'f' / 'axis_errors.pdf').read_bytes()[:4] == b'%PDF'
