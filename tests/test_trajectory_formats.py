@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 import logging
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -26,6 +26,10 @@ from thermbench.evaluation.trajectory import Trajectory, ate
 
 if TYPE_CHECKING:
     from pathlib import Path
+
+    import numpy.typing as npt
+
+    Array = npt.NDArray[np.float64]
 
 from test_evaluation_trajectory import make_gt, orbslam_like, write
 
@@ -396,3 +400,191 @@ def test_format_png_and_pdf_still_choose_the_figure_format(tmp_path: Path) -> No
     argv = ['ate', str(gt_file), str(est_file), '--plot', str(tmp_path / 'f'), '--format', 'pdf']
     assert cli.main(argv) == 0
     assert (tmp_path / 'f' / 'axis_errors.pdf').read_bytes()[:4] == b'%PDF'
+
+
+# --- trajectories inside bags ----------------------------------------------------------
+
+
+def _stamp(types: Any, stamp_s: float) -> Any:
+    ns = round(stamp_s * 1e9)
+    return types['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _pose_msgs(types: Any, t: Trajectory, i: int) -> tuple[Any, Any, Any]:
+    """PoseStamped, Odometry and TransformStamped of pose i of ``t``."""
+    header = types['std_msgs/msg/Header'](stamp=_stamp(types, t.stamps_s[i]), frame_id='map')
+    p, q = t.xyz[i], t.quat_xyzw[i]
+    point = types['geometry_msgs/msg/Point'](x=p[0], y=p[1], z=p[2])
+    quat = types['geometry_msgs/msg/Quaternion'](x=q[0], y=q[1], z=q[2], w=q[3])
+    pose = types['geometry_msgs/msg/Pose'](position=point, orientation=quat)
+    stamped = types['geometry_msgs/msg/PoseStamped'](header=header, pose=pose)
+    odom = types['nav_msgs/msg/Odometry'](
+        header=header,
+        child_frame_id='base',
+        pose=types['geometry_msgs/msg/PoseWithCovariance'](pose=pose, covariance=np.zeros(36)),
+        twist=types['geometry_msgs/msg/TwistWithCovariance'](
+            twist=types['geometry_msgs/msg/Twist'](
+                linear=types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+                angular=types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+            ),
+            covariance=np.zeros(36),
+        ),
+    )
+    transform = types['geometry_msgs/msg/TransformStamped'](
+        header=header,
+        child_frame_id='base',
+        transform=types['geometry_msgs/msg/Transform'](
+            translation=types['geometry_msgs/msg/Vector3'](x=p[0], y=p[1], z=p[2]), rotation=quat
+        ),
+    )
+    return stamped, odom, transform
+
+
+POSE_TOPICS = {
+    '/gt/pose': 'geometry_msgs/msg/PoseStamped',
+    '/gt/odom': 'nav_msgs/msg/Odometry',
+    '/gt/transform': 'geometry_msgs/msg/TransformStamped',
+}
+
+
+@pytest.fixture(scope='module')
+def pose_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Trajectory]:
+    """A ROS2 bag with the same ground truth as PoseStamped, Odometry and TransformStamped."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    gt = _mocap(n=600)
+    path = tmp_path_factory.mktemp('bags') / 'gt_ros2'
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    with Writer(path, version=9) as writer:
+        conns = {
+            topic: writer.add_connection(topic, msgtype, typestore=store)
+            for topic, msgtype in POSE_TOPICS.items()
+        }
+        for i in range(len(gt)):
+            log_ns = round(gt.stamps_s[i] * 1e9) + 5_000_000  # received a little later
+            for topic, msg in zip(POSE_TOPICS, _pose_msgs(store.types, gt, i), strict=True):
+                raw = store.serialize_cdr(msg, POSE_TOPICS[topic])
+                writer.write(conns[topic], log_ns, raw)
+    return path, gt
+
+
+@pytest.mark.parametrize('topic', list(POSE_TOPICS))
+def test_a_pose_topic_in_a_ros2_bag_equals_evo_ape_bag(
+    tmp_path: Path, pose_bag: tuple[Path, Trajectory], topic: str
+) -> None:
+    from rosbags.rosbag2 import Reader
+
+    bag, gt = pose_bag
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    with Reader(bag) as reader:
+        evo_gt = file_interface.read_bag_trajectory(reader, topic)
+    ref = _evo_ape(evo_gt, file_interface.read_tum_trajectory_file(est_file))
+    ours = _ours(f'{bag}:{topic}', est_file)
+    assert ours[1] == ref[1]
+    assert ours[0] == pytest.approx(ref[0], abs=1e-12)
+    np.testing.assert_array_equal(read_trajectory(f'{bag}:{topic}').stamps_s, evo_gt.timestamps)
+
+
+def test_a_pose_topic_in_a_ros1_bag_written_by_thermbench_equals_evo(tmp_path: Path) -> None:
+    from rosbags.rosbag1 import Reader
+
+    from thermbench.io.bagwrite import BagWriter
+
+    gt = _mocap(n=500)
+    bag = tmp_path / 'gt.bag'
+    mats = np.tile(np.eye(4), (len(gt), 1, 1))
+    mats[:, :3, :3] = Rotation.from_quat(gt.quat_xyzw).as_matrix()
+    mats[:, :3, 3] = gt.xyz
+    with BagWriter(bag, fmt='ros1') as writer:
+        for s, m in zip(gt.stamps_s, mats, strict=True):
+            ns = round(s * 1e9)
+            writer.write_pose('/vicon/pose', stamp_ns=ns, log_ns=ns, frame_id='world', pose=m)
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    with Reader(bag) as reader:
+        evo_gt = file_interface.read_bag_trajectory(reader, '/vicon/pose')
+    ref = _evo_ape(evo_gt, file_interface.read_tum_trajectory_file(est_file))
+    json_file = tmp_path / 'ate.json'
+    assert cli.main(['ate', f'{bag}:/vicon/pose', str(est_file), '--json', str(json_file)]) == 0
+    import json
+
+    data = json.loads(json_file.read_text())['estimates'][0]
+    assert data['coverage']['matched'] == ref[1]
+    assert data['translation']['rmse'] == pytest.approx(ref[0], abs=1e-12)
+
+
+def _spin(stamps_s: Array) -> tuple[Array, Rotation]:
+    """Constant velocity and constant turn rate: what lerp and slerp reproduce exactly."""
+    t = stamps_s - 100.0
+    xyz = np.c_[0.3 * t, -0.1 * t, 0.05 * t + 1.0]
+    return xyz, Rotation.from_rotvec(np.outer(0.2 * t, [0.0, 0.6, 0.8]))
+
+
+def test_a_tf_chain_is_sampled_as_evos_tf_cache_samples_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from thermbench.io.bagwrite import BagWriter, Transform
+
+    # /tf map -> base at an irregular ~37 Hz, /tf_static base -> camera.
+    stamps = 100.0 + np.cumsum(np.r_[0.0, np.random.default_rng(4).uniform(0.02, 0.034, 300)])
+    xyz, rot = _spin(stamps)
+    t_base_camera = np.eye(4)
+    t_base_camera[:3, :3] = Rotation.from_euler('xyz', [0.1, -0.2, 0.3]).as_matrix()
+    t_base_camera[:3, 3] = [0.05, 0.0, 0.1]
+    bag = tmp_path / 'tf.bag'
+    with BagWriter(bag, fmt='ros1') as writer:
+        ns0 = round(stamps[0] * 1e9)
+        writer.write_transforms(
+            '/tf_static',
+            stamp_ns=ns0,
+            log_ns=ns0,
+            transforms=[Transform('base', 'camera', t_base_camera)],
+        )
+        for s, p, r in zip(stamps, xyz, rot, strict=True):
+            m = np.eye(4)
+            m[:3, :3], m[:3, 3] = r.as_matrix(), p
+            ns = round(s * 1e9)
+            writer.write_transforms(
+                '/tf', stamp_ns=ns, log_ns=ns, transforms=[Transform('map', 'base', m)]
+            )
+    traj = read_trajectory(f'{bag}:/tf:map.camera')
+    # evo: every 0.1 s from the first /tf stamp up to the last, each looked up in the tree.
+    first_ns = round(stamps[0] * 1e9)
+    grid = np.arange(first_ns, round(stamps[-1] * 1e9) + 1, 100_000_000) * 1e-9
+    np.testing.assert_allclose(traj.stamps_s, grid, rtol=0, atol=1e-9)
+    g_xyz, g_rot = _spin(grid)
+    expect_xyz = g_rot.apply(t_base_camera[:3, 3]) + g_xyz
+    expect_rot = g_rot * Rotation.from_matrix(t_base_camera[:3, :3])
+    np.testing.assert_allclose(traj.xyz, expect_xyz, atol=1e-7)
+    angle = (Rotation.from_quat(traj.quat_xyzw).inv() * expect_rot).magnitude()
+    assert angle.max() < 1e-7
+    # ... and evaluated as evo_ape would evaluate that trajectory.
+    est = Trajectory(grid + 0.003, expect_xyz + 0.01, expect_rot.as_quat())
+    est_file = write(tmp_path / 'est.txt', est)
+    evo_gt = PoseTrajectory3D(expect_xyz, expect_rot.as_quat()[:, [3, 0, 1, 2]], grid)
+    ref = _evo_ape(evo_gt, file_interface.read_tum_trajectory_file(est_file))
+    assert cli.main(['ate', f'{bag}:/tf:map.camera', str(est_file)]) == 0
+    row = capsys.readouterr().out.splitlines()[1].split()
+    assert int(row[1]) == ref[1]
+    assert float(row[7]) == pytest.approx(ref[0], abs=1e-3)
+
+
+@pytest.mark.parametrize(
+    ('topic', 'message'),
+    [
+        ('/nope', 'has no topic /nope; its pose topics: /gt/odom, /gt/pose, /gt/transform'),
+        ('/tf:map.base', 'has no tf topic /tf'),
+    ],
+)
+def test_bag_problems_are_one_line(
+    tmp_path: Path,
+    pose_bag: tuple[Path, Trajectory],
+    capsys: pytest.CaptureFixture[str],
+    topic: str,
+    message: str,
+) -> None:
+    bag, gt = pose_bag
+    est_file = write(tmp_path / 'est.txt', _camera(gt))
+    assert cli.main(['ate', f'{bag}:{topic}', str(est_file)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]

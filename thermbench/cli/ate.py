@@ -1,8 +1,10 @@
 """``thermbench ate GT EST [EST...]``: trajectory error, per axis, with coverage and figures.
 
 Prints one table row per estimate (a session directory gives one row per run and its
-median and spread); ``--json``, ``--csv`` and ``--plot`` write results, atomically and
-never over existing files without ``--force``.
+median and spread, over "k of n runs"; an unfinished session only with
+``--allow-partial``); ``--json``, ``--csv`` and ``--plot`` write results, atomically and
+never over existing files without ``--force``, and are checked writable before any work.
+Each file is read in its own format and stamp unit (``thermbench.evaluation.formats``).
 """
 
 from __future__ import annotations
@@ -58,7 +60,8 @@ def register(sub: Any) -> None:
         description='Compare estimates (trajectory files, BAG:/topic, run-slam run or session '
         'directories) with a ground truth (a trajectory file, BAG:/topic or a sequence '
         'directory). Files: TUM, EuRoC/ASL CSV (read by its header), KITTI (--format kitti). '
-        + _EVO_NOTE,
+        'Bags: BAG:/topic (PoseStamped, PoseWithCovarianceStamped, Odometry, '
+        'TransformStamped) or BAG:/tf:PARENT.CHILD (sampled at 10 Hz as evo does). ' + _EVO_NOTE,
     )
     p.add_argument('groundtruth', metavar='GT', type=Path)
     p.add_argument('estimates', metavar='EST', type=Path, nargs='+')
@@ -101,7 +104,8 @@ def register(sub: Any) -> None:
                    help='write per-pose errors: label,stamp,ex,ey,ez,e')  # fmt: skip
     p.add_argument('--plot', type=Path, nargs='?', const=Path('ate_figures'), metavar='DIR',
                    help='write figures into DIR (default ate_figures/)')  # fmt: skip
-    p.add_argument('--plot-format', dest='fmt', choices=('png', 'pdf'), default=None)
+    p.add_argument('--plot-format', dest='fmt', choices=('png', 'pdf'), default=None,
+                   help='figure file format (default png)')  # fmt: skip
     p.add_argument('--force', action='store_true', help='replace existing output files')
     p.set_defaults(run=run)
 
