@@ -37,6 +37,7 @@ def _session(root: Path, state: str, *, finished: int = 2, runs: int = 3) -> Pat
         run_dir.mkdir(parents=True)
         if i < finished:
             write(run_dir / 'CameraTrajectory.txt', orbslam_like(gt, seed=i, scale=1.0))
+            (run_dir / 'run.json').write_text(json.dumps({'ok': True, 'error': None}))
     return session
 
 
@@ -58,7 +59,7 @@ def test_an_unfinished_session_is_refused_naming_its_state(
     err = captured.err.strip().splitlines()
     assert len(err) == 1
     assert f'a {state} run-slam session' in err[0] and '--allow-partial' in err[0]
-    assert '2 of 3 runs' in err[0]
+    assert '2 of 3 runs finished' in err[0]
     assert captured.out == ''
     assert not out.exists()
 
@@ -77,6 +78,18 @@ def test_allow_partial_says_k_of_n_runs_in_the_table_and_the_json(
     assert data['state'] == 'partial'
     assert (data['runs_evaluated'], data['runs_total']) == (2, 3)
     assert data['runs_note'] == '2 of 3 runs'
+
+
+def test_a_run_cut_short_in_an_unfinished_session_is_not_evaluated(
+    tmp_path: Path, gt_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Killed while writing: a trajectory, but no run.json.
+    session = _session(tmp_path, 'failed', finished=3)
+    (session / 'run_03' / 'run.json').unlink()
+    assert cli.main(['ate', str(gt_file), str(session), '--allow-partial']) == 0
+    out = capsys.readouterr().out
+    assert 'median (2 of 3 runs)' in out
+    assert 'run_03: did not finish (no run.json)' in out
 
 
 def test_a_complete_session_says_its_runs_too(

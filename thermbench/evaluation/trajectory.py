@@ -327,14 +327,32 @@ def check_session_state(path: Path, *, allow_partial: bool) -> SessionState:
     if state != 'complete' and not allow_partial:
         why = 'interrupted, or still running' if state == 'partial' else 'marked failed'
         where = 'lies in' if path != session else 'is'
-        done = sum((r / CAMERA_TRAJECTORY).is_file() for r in run_directories(session))
+        done = sum(_unfinished(r) is None for r in run_directories(session))
         msg = (
             f'{path} {where} a {state} run-slam session ({why}): {done} of '
-            f'{runs_listed(session)} runs have a trajectory, and their median is not the '
-            'result; rerun run-slam, or pass --allow-partial to evaluate them as such'
+            f'{runs_listed(session)} runs finished, and their median is not the result; '
+            'rerun run-slam, or pass --allow-partial to evaluate them as such'
         )
         raise InputError(msg)
     return state
+
+
+def _unfinished(run_dir: Path) -> str | None:
+    """Why a run of an unfinished session is not done (None: it is).
+
+    ``run-slam`` writes ``run.json`` when a run ends; a run without one was cut short,
+    and what it left (a trajectory being written) is not a result.
+    """
+    try:
+        report = json.loads((run_dir / 'run.json').read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return 'did not finish (no run.json)'
+    if not isinstance(report, dict) or not report.get('ok'):
+        error = report.get('error') if isinstance(report, dict) else None
+        return f'failed ({error or "run.json says so"})'
+    if not (run_dir / CAMERA_TRAJECTORY).is_file():
+        return f'no {CAMERA_TRAJECTORY}'
+    return None
 
 
 def is_session(path: Path) -> bool:
@@ -725,6 +743,9 @@ def ate_session(
     done: list[AteResult] = []
     failed: list[tuple[Path, str]] = []
     for run_dir in runs:
+        if state != 'complete' and (why := _unfinished(run_dir)) is not None:
+            failed.append((run_dir, why))
+            continue
         try:
             done.append(
                 ate(
