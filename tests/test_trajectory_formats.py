@@ -574,6 +574,7 @@ def test_a_tf_chain_is_sampled_as_evos_tf_cache_samples_it(
     [
         ('/nope', 'has no topic /nope; its pose topics: /gt/odom, /gt/pose, /gt/transform'),
         ('/tf:map.base', 'has no tf topic /tf'),
+        ('', 'is a bag: name the topic'),
     ],
 )
 def test_bag_problems_are_one_line(
@@ -585,6 +586,7 @@ def test_bag_problems_are_one_line(
 ) -> None:
     bag, gt = pose_bag
     est_file = write(tmp_path / 'est.txt', _camera(gt))
-    assert cli.main(['ate', f'{bag}:{topic}', str(est_file)]) == 2
+    spec = f'{bag}:{topic}' if topic else str(bag)
+    assert cli.main(['ate', spec, str(est_file)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]

@@ -49,6 +49,7 @@ _SPLIT = re.compile(r'[\s,]+')
 _UNIT = re.compile(r'\[([^\]]*)\]')
 _STAMP_NAMES = {'timestamp', 'time', 't', 'stamp', 'ts', 'timestamp_ns', 'time_ns', 'time_s'}
 _POINT = 'geometry_msgs/msg/PointStamped'
+_BAG_SUFFIXES = {'.bag', '.mcap', '.db3'}
 
 
 @dataclass(frozen=True)
@@ -428,8 +429,7 @@ def _kitti(
     values = _numbers(path, table, 12)
     mats = values.reshape(-1, 3, 4)
     rot = mats[:, :, :3]
-    # A KITTI rotation is written to a few digits: take the nearest rotation, as evo does
-    # when it turns one into a quaternion.
+    # A KITTI rotation is written to a few digits: take the nearest rotation matrix.
     u, _, vt = np.linalg.svd(rot)
     d = np.sign(np.linalg.det(u @ vt))
     u[:, :, 2] *= d[:, None]
@@ -514,6 +514,9 @@ def read_trajectory(
     if (bag := split_bag_spec(spec)) is not None:
         return read_bag_trajectory(bag[0], bag[1], name=name)
     path = Path(path)
+    if path.suffix in _BAG_SUFFIXES or (path / 'metadata.yaml').is_file():
+        msg = f'{path} is a bag: name the topic, {path}:/TOPIC ({_pose_topics(path)})'
+        raise InputError(msg)
     if not path.is_file():
         msg = f'{path}: no such trajectory file'
         if ':' in spec:
@@ -599,9 +602,7 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
             return _tf_trajectory(bag, tf_topic, chain, where, label)
         info = topics.get(topic)
         if info is None:
-            poses = [t for t, i in topics.items() if i.msgtype in (*POSE_TYPES, _POINT)]
-            known = ', '.join(poses) or 'none'
-            msg = f'{bag_path} has no topic {topic}; its pose topics: {known} (or /tf:parent.child)'
+            msg = f'{bag_path} has no topic {topic}; {_pose_topics(bag_path)}'
             raise InputError(msg)
         if info.msgtype not in (*POSE_TYPES, _POINT):
             msg = (
@@ -633,6 +634,18 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
         path=None,
         flag='--stamp-scale',
     )
+
+
+def _pose_topics(bag_path: Path) -> str:
+    """``its pose topics: ...`` for messages that send the user back to a bag."""
+    from thermbench.io.bags import open_bag
+    from thermbench.io.messages import POSE_TYPES, TF_MESSAGE
+
+    with open_bag(Path(bag_path)) as bag:
+        topics = bag.topics
+    poses = [t for t, i in topics.items() if i.msgtype in (*POSE_TYPES, _POINT)]
+    poses += [f'{t}:PARENT.CHILD' for t, i in topics.items() if i.msgtype == TF_MESSAGE]
+    return f'its pose topics: {", ".join(poses) or "none"}'
 
 
 def _pose_of(

@@ -257,6 +257,8 @@ class SessionAte:
 def resolve_groundtruth(path: Path) -> Path:
     """A ground-truth file, or a sequence directory's ``groundtruth.txt``."""
     path = Path(path)
+    if path.is_dir() and (path / 'metadata.yaml').is_file():
+        return path  # a ROS2 bag: the reader says to name its topic
     if path.is_dir():
         gt = path / 'groundtruth.txt'
         if not gt.is_file():
