@@ -9,7 +9,7 @@ import pytest
 
 from thermbench.cli.main import main
 from thermbench.errors import InputError
-from thermbench.pipeline import load_pipeline
+from thermbench.pipeline import load_pipeline, prepare
 
 pytest.importorskip('pyorbslam3', reason='the orbslam3 extra is part of the test install')
 
@@ -74,6 +74,9 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
     assert 'sequence converted' in first
     out = tmp_path / 'demo'
     report = json.loads((out / 'report.json').read_text())
+    # Every metric the plan promises ([regress] is checked against it) is measured.
+    assert set(report['metrics']) == prepare(ROOT / 'pipelines' / 'demo.toml').metrics
+    assert all(v is not None for v in report['metrics'].values())
     assert report['metrics']['ok_fraction_median'] > 0.9
     assert report['metrics']['rmse_median'] < 0.3
     md = (out / 'report.md').read_text()

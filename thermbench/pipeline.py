@@ -9,10 +9,14 @@ The whole job, in one screen (``run_pipeline``)::
       -> report.json, report.md, figures
 
 Every table and key is checked against ``SCHEMA`` with a message naming the file, the
-line and the key; paths are relative to the pipeline file. Stages write into
-``OUT/<pipeline name>/``: ``sequence/`` (with ``stage.json``, the hash of what made it),
-``runs/``, ``figures/``, ``report.*`` and ``pipeline.json`` (the resolved pipeline). A
-stage that fails leaves the earlier stages' output, so a rerun resumes from there.
+line and the key; paths are relative to the pipeline file. ``prepare`` then checks every
+stage's options, that the files the pipeline reads exist and which metrics it produces
+(``Plan``), so that a bad value is one line before any stage runs and nothing is written.
+Stages write into ``OUT/<pipeline name>/``: ``sequence/`` (with ``stage.json``, the hash of
+what made it), ``runs/``, ``figures/``, ``report.*`` and ``pipeline.json`` (the resolved
+pipeline). A stage that fails leaves the earlier stages' output, so a rerun resumes from
+there. ``OUT`` may not be, hold or lie inside anything the pipeline reads, and a simulated
+input is only ever written over when this pipeline wrote it.
 """
 
 from __future__ import annotations
@@ -20,22 +24,33 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
+import os
 import re
 import shutil
 import time
 import tomllib
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from thermbench import __version__
-from thermbench.convert import ConvertOptions, convert_bag
+from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_bag
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.evaluation.depth import depth_metrics, load_pair
 from thermbench.evaluation.plots import write_figures
-from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
-from thermbench.sim import SimOptions, simulate
+from thermbench.evaluation.trajectory import (
+    ALIGNMENTS,
+    AteResult,
+    DeltaUnit,
+    SessionAte,
+    ate_session,
+    read_tum,
+)
+from thermbench.io.paths import check_output_apart
+from thermbench.sim import SCENARIOS, SimOptions, simulate
 from thermbench.slam.run import run_slam
+from thermbench.thermal.refine import parse_refiner
 
 log = logging.getLogger(__name__)
 
@@ -144,10 +159,7 @@ def load_pipeline(path: Path, overrides: list[str] | None = None) -> Pipeline:
             message names the file, the line and the key.
 
     """
-    if not path.is_file():
-        msg = f'pipeline {path} does not exist'
-        raise InputError(msg)
-    text = path.read_text(encoding='utf-8')
+    text = _read_text(path)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -189,11 +201,25 @@ def load_pipeline(path: Path, overrides: list[str] | None = None) -> Pipeline:
     return Pipeline(path=path, name=name, tables=tables)
 
 
+def _read_text(path: Path) -> str:
+    if not path.is_file():
+        msg = f'pipeline {path} does not exist'
+        raise InputError(msg)
+    try:
+        return path.read_bytes().decode('utf-8')
+    except UnicodeDecodeError as err:
+        msg = f'{path}: not UTF-8 text (byte {err.start}); a pipeline file is TOML, saved as UTF-8'
+        raise InputError(msg) from None
+    except OSError as err:
+        msg = f'pipeline {path} cannot be read: {err.strerror or err}'
+        raise InputError(msg) from None
+
+
 def is_suite(path: Path) -> bool:
     """Whether a pipeline file is a suite (``[suite] pipelines = [...]``)."""
     try:
-        return 'suite' in tomllib.loads(path.read_text(encoding='utf-8'))
-    except (OSError, tomllib.TOMLDecodeError):
+        return 'suite' in tomllib.loads(_read_text(path))
+    except (InputError, tomllib.TOMLDecodeError):
         return False  # load_pipeline says what is wrong with it
 
 
@@ -201,17 +227,27 @@ def expand(paths: list[Path]) -> list[Path]:
     """Pipeline files, with each suite file replaced by the files it lists.
 
     Raises:
-        InputError: A missing or malformed file, or a suite entry that is not a list of
-            file names.
+        InputError: A missing or malformed file, a suite entry that is not a list of file
+            names, or a suite that lists itself (directly or through another suite).
 
     """
+    return _expand(paths, ())
+
+
+def _expand(paths: list[Path], within: tuple[Path, ...]) -> list[Path]:
     out: list[Path] = []
     for path in paths:
+        real = Path(os.path.realpath(path))
+        if real in within:
+            chain = ' -> '.join(p.name for p in (*within[within.index(real) :], real))
+            msg = f'{path}: a suite that includes itself ({chain}) would never end'
+            raise InputError(msg)
         pipe = load_pipeline(path)
         if 'suite' not in pipe.tables:
             out.append(path)
             continue
-        out.extend(expand([path.parent / p for p in pipe.tables['suite']['pipelines']]))
+        listed = [path.parent / p for p in pipe.tables['suite']['pipelines']]
+        out.extend(_expand(listed, (*within, real)))
     return out
 
 
@@ -281,111 +317,356 @@ def _hash(*parts: object) -> str:
     return h.hexdigest()
 
 
-def _bag(pipe: Pipeline, out: Path) -> Path:
-    inp = pipe.table('input')
+#: The per-run ATE numbers (``AteResult.summary``) a pipeline reports, each as
+#: ``<number>_median`` and ``<number>_max`` over its runs.
+ATE_NUMBERS = (
+    'matched',
+    'coverage',
+    'longest_gap_s',
+    'ok_fraction',
+    'rmse_x',
+    'rmse_y',
+    'rmse_z',
+    'rmse',
+    'mean',
+    'median',
+    'max',
+    'rot_rmse_deg',
+    'rpe_rmse',
+    'scale',
+)
+#: Predicted depth against the sensor's, reported when ``[convert] depth = "model"``.
+DEPTH_METRICS = (
+    'depth_abs_rel',
+    'depth_rmse',
+    'depth_a1',
+    'depth_a2',
+    'depth_a3',
+    'depth_temporal',
+)
+#: The bag [input.simulate] writes into ``OUT/<name>/``, by format.
+_SIMULATED = {'ros1': 'input.bag', 'mcap': 'input.mcap', 'ros2': 'input'}
+_BACKENDS = ('embedded', 'binary')
+_MODES = ('rgbd', 'mono')
+
+
+@dataclass(frozen=True)
+class SlamStage:
+    """``[slam]``, checked: the arguments of ``run_slam``."""
+
+    backend: str
+    mode: str
+    runs: int
+    jobs: int
+    timeout_s: float
+    settings: Path | None
+    overrides: list[str]
+    vocabulary: Path | None
+    orbslam3_bin: Path | None
+
+
+@dataclass(frozen=True)
+class EvaluateStage:
+    """``[evaluate]``, checked: the arguments of ``ate_session``."""
+
+    align: str
+    max_dt: float
+    delta: float
+    delta_unit: str
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A pipeline whose every stage was checked before any of them runs.
+
+    Attributes:
+        pipe: The pipeline file.
+        bag: The recorded bag (``[input] bag``); None when the input is simulated.
+        simulation: ``[input.simulate]`` as options and a bag format; None for a recording.
+        convert: ``[convert]``.
+        slam: ``[slam]``.
+        evaluate: ``[evaluate]``.
+        metrics: Every metric the pipeline reports, the names ``[regress]`` may guard.
+        inputs: Every file it reads, which its output may not be, hold or lie inside.
+
+    """
+
+    pipe: Pipeline
+    bag: Path | None
+    simulation: tuple[SimOptions, str] | None
+    convert: ConvertOptions
+    slam: SlamStage
+    evaluate: EvaluateStage
+    metrics: frozenset[str]
+    inputs: tuple[Path, ...]
+
+
+def prepare(path: Path, overrides: list[str] | None = None) -> Plan:
+    """Load a pipeline file and check every stage's options and input files.
+
+    Nothing is read beyond the files' existence and nothing is written: a bad value is
+    found here, not after the stages before it ran.
+
+    Raises:
+        InputError: A bad pipeline file (see ``load_pipeline``), a suite, a missing input
+            file or a bad option value; the message names the file and the table.
+
+    """
+    pipe = load_pipeline(path, overrides)
+    if 'suite' in pipe.tables:
+        msg = f'{path} is a suite ([suite] pipelines); run its pipelines one by one'
+        raise InputError(msg)
+    bag, simulation = _check_input(pipe)
+    convert = _check_convert(pipe)
+    slam = _check_slam(pipe, convert)
+    evaluate = _check_evaluate(pipe)
+    metrics = {f'{n}_{s}' for n in ATE_NUMBERS for s in ('median', 'max')} | {'runs_failed'}
+    if convert.depth == MODEL:
+        metrics |= set(DEPTH_METRICS)
+    read = [Path(v) for t, k in _PATH_KEYS if (v := pipe.tables.get(t, {}).get(k)) is not None]
+    return Plan(
+        pipe=pipe,
+        bag=bag,
+        simulation=simulation,
+        convert=convert,
+        slam=slam,
+        evaluate=evaluate,
+        metrics=frozenset(metrics),
+        inputs=(pipe.path, *read),
+    )
+
+
+def _bad(pipe: Pipeline, table: str, what: str) -> InputError:
+    return InputError(f'{pipe.path}: [{table}] {what}')
+
+
+def _positive(value: float) -> bool:
+    return math.isfinite(value) and value > 0
+
+
+def _check_input(pipe: Pipeline) -> tuple[Path | None, tuple[SimOptions, str] | None]:
+    inp, sim = pipe.table('input'), pipe.table('input.simulate')
     if 'bag' in inp:
-        return Path(inp['bag'])
-    sim = pipe.table('input.simulate')
+        if sim:
+            raise _bad(pipe, 'input', 'has both bag and [input.simulate]; keep one of them')
+        bag = Path(inp['bag'])
+        if not bag.exists():
+            raise _bad(pipe, 'input', f'bag {bag} does not exist')
+        return bag, None
     from thermbench.cli.simulate import parse_resolution  # the same WxH rules as the CLI
 
+    scenario = str(sim.get('scenario', 'bright_line'))
+    if scenario not in SCENARIOS:
+        raise _bad(pipe, 'input.simulate', f'scenario {scenario!r}: one of {", ".join(SCENARIOS)}')
     fmt = str(sim.get('format', 'mcap'))
-    bag = out / ('input.bag' if fmt == 'ros1' else 'input.mcap' if fmt == 'mcap' else 'input')
-    options = SimOptions(
-        scenario=str(sim.get('scenario', 'bright_line')),
-        duration_s=float(sim['duration']) if 'duration' in sim else None,
-        thermal_size=parse_resolution(
-            str(sim.get('resolution', '320x256')), flag='[input.simulate] resolution'
-        ),
-        color_size=(
-            parse_resolution(str(sim['rgb_resolution']), flag='[input.simulate] rgb_resolution')
+    if fmt not in _SIMULATED:
+        raise _bad(pipe, 'input.simulate', f'format {fmt!r}: one of {", ".join(_SIMULATED)}')
+    if 'duration' in sim and not _positive(float(sim['duration'])):
+        raise _bad(pipe, 'input.simulate', f'duration must be positive, got {sim["duration"]}')
+    try:
+        thermal = parse_resolution(str(sim.get('resolution', '320x256')), flag='resolution')
+        color = (
+            parse_resolution(str(sim['rgb_resolution']), flag='rgb_resolution')
             if 'rgb_resolution' in sim
             else None
-        ),
+        )
+    except InputError as err:
+        raise _bad(pipe, 'input.simulate', str(err)) from None
+    options = SimOptions(
+        scenario=scenario,
+        duration_s=float(sim['duration']) if 'duration' in sim else None,
+        thermal_size=thermal,
+        color_size=color,
         seed=int(sim.get('seed', 0)),
     )
-    stamp = _hash('simulate', asdict(options), fmt, __version__)
-    marker = out / 'input.json'
-    if bag.exists() and marker.is_file() and json.loads(marker.read_text()).get('hash') == stamp:
-        return bag
-    simulate(bag, options, fmt=fmt, force=True)  # type: ignore[arg-type]
-    marker.write_text(json.dumps({'hash': stamp}))
-    return bag
+    return None, (options, fmt)
+
+
+def _check_convert(pipe: Pipeline) -> ConvertOptions:
+    from thermbench.depth.onnx import resolve_model
+
+    conv: dict[str, Any] = pipe.table('convert')
+    for key in ('intrinsics', 'extrinsics'):
+        if key in conv:
+            conv[key] = Path(conv[key])
+            if not conv[key].is_file():
+                raise _bad(pipe, 'convert', f'{key} {conv[key]} does not exist')
+    options = ConvertOptions(**conv)
+    head, _, after = options.refine.partition('+')
+    try:
+        _check_options(options)  # convert's own rules, in the words of its flags
+        if head != MODEL:
+            parse_refiner(options.refine)
+        elif after:
+            parse_refiner(after)
+        if options.depth == MODEL:
+            resolve_model(options.model)
+        if head == MODEL:
+            resolve_model(options.model if options.refine_model is None else options.refine_model)
+    except InputError as err:
+        raise _bad(pipe, 'convert', str(err)) from None
+    return options
+
+
+def _check_slam(pipe: Pipeline, convert: ConvertOptions) -> SlamStage:
+    from thermbench.slam.binary import resolve_executable
+    from thermbench.slam.settings import apply_overrides
+
+    slam = pipe.table('slam')
+    stage = SlamStage(
+        backend=str(slam.get('backend', 'embedded')),
+        mode=str(slam.get('mode', 'rgbd')),
+        runs=int(slam.get('runs', 3)),
+        jobs=int(slam.get('jobs', 2)),
+        timeout_s=float(slam.get('timeout', 600)),
+        settings=Path(slam['settings']) if 'settings' in slam else None,
+        overrides=list(slam.get('set', [])),
+        vocabulary=Path(slam['vocab']) if 'vocab' in slam else None,
+        orbslam3_bin=Path(slam['orbslam3_bin']) if 'orbslam3_bin' in slam else None,
+    )
+    if stage.backend not in _BACKENDS:
+        raise _bad(pipe, 'slam', f'backend {stage.backend!r}: one of {", ".join(_BACKENDS)}')
+    if stage.mode not in _MODES:
+        raise _bad(pipe, 'slam', f'mode {stage.mode!r}: one of {", ".join(_MODES)}')
+    for key, value in (('runs', stage.runs), ('jobs', stage.jobs)):
+        if value < 1:
+            raise _bad(pipe, 'slam', f'{key} must be 1 or more, got {value}')
+    if not _positive(stage.timeout_s):
+        raise _bad(
+            pipe, 'slam', f'timeout must be a positive number of seconds, got {stage.timeout_s}'
+        )
+    for key, file in (('settings', stage.settings), ('vocab', stage.vocabulary)):
+        if file is not None and not file.is_file():
+            raise _bad(pipe, 'slam', f'{key} {file} does not exist')
+    if stage.mode == 'rgbd' and convert.depth == 'none':
+        raise _bad(pipe, 'slam', 'mode "rgbd" needs depth; set mode = "mono" or [convert] depth')
+    try:
+        if not all(isinstance(o, str) for o in stage.overrides):
+            msg = f'set must be a list of "KEY=VALUE" strings, got {stage.overrides!r}'
+            raise InputError(msg)
+        apply_overrides({}, stage.overrides)  # the form and type of each value
+        if stage.backend == 'binary':
+            resolve_executable(stage.orbslam3_bin)
+    except InputError as err:
+        raise _bad(pipe, 'slam', str(err)) from None
+    return stage
+
+
+def _check_evaluate(pipe: Pipeline) -> EvaluateStage:
+    ev = pipe.table('evaluate')
+    stage = EvaluateStage(
+        align=str(ev.get('align', 'se3')),
+        max_dt=float(ev.get('max_dt', 0.02)),
+        delta=float(ev.get('delta', 1.0)),
+        delta_unit=str(ev.get('delta_unit', 'm')),
+    )
+    if stage.align not in ALIGNMENTS:
+        raise _bad(pipe, 'evaluate', f'align {stage.align!r}: one of {", ".join(ALIGNMENTS)}')
+    units = get_args(DeltaUnit)
+    if stage.delta_unit not in units:
+        raise _bad(pipe, 'evaluate', f'delta_unit {stage.delta_unit!r}: one of {", ".join(units)}')
+    for key, value in (('max_dt', stage.max_dt), ('delta', stage.delta)):
+        if not _positive(value):
+            raise _bad(pipe, 'evaluate', f'{key} must be positive, got {value}')
+    return stage
+
+
+def check_out(plan: Plan, out_root: Path) -> None:
+    """Refuse an ``out_root`` (or its ``<name>/``) that is, holds or lies inside an input.
+
+    Raises:
+        InputError: It overlaps an input, or a simulated input's place holds a bag this
+            pipeline did not write.
+
+    """
+    for output in (out_root, out_root / plan.pipe.name):
+        check_output_apart(output, plan.inputs, what='--out')
+    if plan.simulation is not None:
+        bag = out_root / plan.pipe.name / _SIMULATED[plan.simulation[1]]
+        if (bag.exists() or bag.is_symlink()) and not _simulated_here(bag):
+            msg = (
+                f'{bag} exists and is not the bag this pipeline simulated there (no matching '
+                f'{bag.parent / "input.json"}); it is kept: move it away or choose another --out'
+            )
+            raise InputError(msg)
 
 
 def run_pipeline(
     path: Path, *, overrides: list[str] | None = None, out_root: Path = Path('out')
 ) -> PipelineResult:
-    """Run a pipeline file end to end; see the module docstring.
+    """Check a pipeline file (``prepare``) and run it end to end (``execute``).
 
     Raises:
-        InputError: A bad pipeline, bag, option or file.
+        InputError: A bad pipeline, bag, option or file, found before any stage runs.
         ThermbenchError: A stage failed at run time (the message names the stage).
 
     """
-    pipe = load_pipeline(path, overrides)
+    return execute(prepare(path, overrides), out_root=out_root)
+
+
+def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
+    """Run a checked pipeline; see the module docstring.
+
+    Raises:
+        InputError: ``out_root`` overlaps an input (``check_out``), or a stage found bad
+            data.
+        ThermbenchError: A stage failed at run time (the message names the stage).
+
+    """
+    check_out(plan, out_root)
+    pipe = plan.pipe
     out = out_root / pipe.name
-    out.mkdir(parents=True, exist_ok=True)
-    (out / 'pipeline.json').write_text(
-        json.dumps(
-            {
-                'file': str(path),
-                'name': pipe.name,
-                'tables': pipe.tables,
-                'thermbench': __version__,
-            },
-            indent=2,
+    resolved = {'file': str(pipe.path), 'name': pipe.name, 'tables': pipe.tables}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / 'pipeline.json').write_text(
+            json.dumps({**resolved, 'thermbench': __version__}, indent=2)
         )
-    )
+    except OSError as err:
+        msg = f'--out {out_root}: cannot write {out}: {err.strerror or err}'
+        raise InputError(msg) from None
     stages: dict[str, float] = {}
 
     def stage(name: str) -> _Stage:
         return _Stage(name, stages)
 
     with stage('input'):
-        bag = _bag(pipe, out)
-    conv = pipe.table('convert')
-    for key in ('intrinsics', 'extrinsics'):
-        if key in conv:
-            conv[key] = Path(conv[key])
-    options = ConvertOptions(**conv)
+        bag = plan.bag if plan.simulation is None else _simulate(*plan.simulation, out)
+    assert bag is not None
     seq = out / 'sequence'
-    fingerprint = _hash('convert', bag, asdict(options), __version__)
+    fingerprint = _hash('convert', bag, asdict(plan.convert), __version__)
     marker = seq / 'stage.json'
     reused = marker.is_file() and json.loads(marker.read_text()).get('hash') == fingerprint
     with stage('convert'):
         if not reused:
-            convert_bag(bag, seq, options, force=True)
+            convert_bag(bag, seq, plan.convert, force=True)
             marker.write_text(json.dumps({'hash': fingerprint, 'bag': str(bag)}))
-    slam = pipe.table('slam')
+    slam = plan.slam
     with stage('slam'):
         session = run_slam(
             seq,
-            backend=slam.get('backend', 'embedded'),
+            backend=slam.backend,  # type: ignore[arg-type]
             out_root=out / 'runs',
-            settings=Path(slam['settings']) if 'settings' in slam else None,
-            overrides=[str(s) for s in slam.get('set', [])],
-            vocabulary=Path(slam['vocab']) if 'vocab' in slam else None,
-            mode=slam.get('mode', 'rgbd'),
-            runs=int(slam.get('runs', 3)),
-            jobs=int(slam.get('jobs', 2)),
-            timeout_s=float(slam.get('timeout', 600)),
-            orbslam3_bin=Path(slam['orbslam3_bin']) if 'orbslam3_bin' in slam else None,
+            settings=slam.settings,
+            overrides=slam.overrides,
+            vocabulary=slam.vocabulary,
+            mode=slam.mode,  # type: ignore[arg-type]
+            runs=slam.runs,
+            jobs=slam.jobs,
+            timeout_s=slam.timeout_s,
+            orbslam3_bin=slam.orbslam3_bin,
         )
-    ev = pipe.table('evaluate')
+    ev = plan.evaluate
     with stage('evaluate'):
         result = ate_session(
             groundtruth=seq / 'groundtruth.txt',
             session=session.session_dir,
-            align=ev.get('align', 'se3'),
-            max_dt=float(ev.get('max_dt', 0.02)),
-            delta=float(ev.get('delta', 1.0)),
-            delta_unit=ev.get('delta_unit', 'm'),
+            align=ev.align,  # type: ignore[arg-type]
+            max_dt=ev.max_dt,
+            delta=ev.delta,
+            delta_unit=ev.delta_unit,  # type: ignore[arg-type]
         )
-        metrics: dict[str, float | None] = {
-            f'{k}_median': v.median for k, v in result.summary.items()
-        }
-        metrics.update({f'{k}_max': v.max for k, v in result.summary.items()})
-        metrics['runs_failed'] = float(len(result.failed))
+        metrics = _ate_metrics(result)
         figures = out / 'figures'
         if figures.exists():
             shutil.rmtree(figures)
@@ -393,7 +674,7 @@ def run_pipeline(
         figure_files = write_figures(figures, read_tum(seq / 'groundtruth.txt'), result.runs)
     if (seq / 'depth_gt').is_dir():
         with stage('depth'):
-            metrics.update(_depth_metrics(seq, float(conv.get('depth_factor', 5000.0))))
+            metrics.update(_depth_metrics(seq, plan.convert.depth_factor))
     report_md = _write_report(out, pipe, metrics, figure_files, reused, stages)
     return PipelineResult(
         out_dir=out,
@@ -406,6 +687,62 @@ def run_pipeline(
     )
 
 
+def _ate_metrics(result: SessionAte) -> dict[str, float | None]:
+    """Median and max over the runs of each ATE number, and how many runs failed."""
+    spread = result.summary
+    metrics: dict[str, float | None] = {
+        f'{n}_median': spread[n].median if n in spread else None for n in ATE_NUMBERS
+    }
+    metrics.update({f'{n}_max': spread[n].max if n in spread else None for n in ATE_NUMBERS})
+    metrics['runs_failed'] = float(len(result.failed))
+    return metrics
+
+
+def _bag_files(bag: Path) -> list[list[Any]]:
+    """Name, size and modification time of each file of a bag (a file or a ROS2 folder)."""
+    files = sorted(f for f in bag.rglob('*') if f.is_file()) if bag.is_dir() else [bag]
+    return [[str(f.relative_to(bag.parent)), f.stat().st_size, f.stat().st_mtime_ns] for f in files]
+
+
+def _simulation_record(out: Path) -> dict[str, Any]:
+    try:
+        record = json.loads((out / 'input.json').read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
+def _simulated_here(bag: Path) -> bool:
+    """Whether ``bag`` is what this pipeline's ``[input.simulate]`` wrote (or was writing)."""
+    if bag.is_symlink():
+        return False
+    record = _simulation_record(bag.parent)
+    if record.get('bag') != bag.name:
+        return False
+    return bool(record.get('writing')) or record.get('files') == _bag_files(bag)
+
+
+def _simulate(options: SimOptions, fmt: str, out: Path) -> Path:
+    """The bag ``[input.simulate]`` asks for, simulated into ``out`` unless it is there.
+
+    ``out/input.json`` records what was simulated and the files written, so that a bag
+    this pipeline did not write is never replaced (``check_out`` refuses it first).
+    """
+    bag = out / _SIMULATED[fmt]
+    stamp = _hash('simulate', asdict(options), fmt, __version__)
+    record = _simulation_record(out)
+    if bag.exists() and record.get('hash') == stamp and _simulated_here(bag):
+        return bag
+    if bag.exists() and not _simulated_here(bag):  # checked before; the folder is shared
+        msg = f'{bag} exists and is not the bag this pipeline simulated there; it is kept'
+        raise InputError(msg)
+    marker = out / 'input.json'
+    marker.write_text(json.dumps({'bag': bag.name, 'writing': True}))
+    simulate(bag, options, fmt=fmt, force=True)  # type: ignore[arg-type]
+    marker.write_text(json.dumps({'bag': bag.name, 'hash': stamp, 'files': _bag_files(bag)}))
+    return bag
+
+
 @dataclass
 class SuiteResult:
     """A suite run: each member pipeline's result and the comparison report."""
@@ -413,6 +750,28 @@ class SuiteResult:
     out_dir: Path
     members: list[PipelineResult]
     report_md: Path
+
+
+def prepare_all(paths: list[Path], overrides: list[str] | None = None) -> list[Plan]:
+    """``prepare`` for each pipeline file, suites expanded; their names must differ.
+
+    Raises:
+        InputError: As ``expand`` and ``prepare``, or two pipelines with one name (their
+            results would share ``OUT/<name>/``).
+
+    """
+    plans = [prepare(p, overrides) for p in expand(paths)]
+    seen: dict[str, Path] = {}
+    for plan in plans:
+        name = plan.pipe.name
+        if name in seen:
+            msg = (
+                f'{seen[name]} and {plan.pipe.path} are both named {name!r}; their results '
+                'would share one folder: give each its own [pipeline] name'
+            )
+            raise InputError(msg)
+        seen[name] = plan.pipe.path
+    return plans
 
 
 def run_suite(
@@ -423,7 +782,7 @@ def run_suite(
     The comparison (``OUT/<suite>/report.md``) has one column per pipeline and figures with
     each pipeline's median run (by RMSE) against the first pipeline's ground truth, all
     aligned as their pipelines say. The paper's bright scenario, RGB-D against thermal, is
-    ``pipelines/compare_bright.toml``.
+    ``pipelines/compare_bright.toml``. Every member is checked before the first runs.
 
     Raises:
         InputError: A bad suite or member pipeline.
@@ -434,14 +793,24 @@ def run_suite(
     if 'suite' not in suite.tables:
         msg = f'{path}: not a suite (no [suite] pipelines = [...])'
         raise InputError(msg)
-    members: list[PipelineResult] = []
-    for member in expand([path]):
-        try:
-            members.append(run_pipeline(member, overrides=overrides, out_root=out_root))
-        except ThermbenchError as err:
-            err.args = (f'{member.name}: {err}',)
-            raise
+    plans = prepare_all([path], overrides)
+    if clash := next((p for p in plans if p.pipe.name == suite.name), None):
+        msg = (
+            f'{path} and its member {clash.pipe.path} are both named {suite.name!r}; their '
+            'reports would share one folder: give each its own [pipeline] name'
+        )
+        raise InputError(msg)
     out = out_root / suite.name
+    check_output_apart(out, [path], what='--out')
+    for plan in plans:
+        check_out(plan, out_root)
+    members: list[PipelineResult] = []
+    for plan in plans:
+        try:
+            members.append(execute(plan, out_root=out_root))
+        except ThermbenchError as err:
+            err.args = (f'{plan.pipe.path.name}: {err}',)
+            raise
     out.mkdir(parents=True, exist_ok=True)
     report_md = _write_comparison(out, suite, members)
     return SuiteResult(out_dir=out, members=members, report_md=report_md)
@@ -505,14 +874,8 @@ def _depth_metrics(seq: Path, factor: float) -> dict[str, float | None]:
     """Predicted depth (``depth/``) against the sensor's (``depth_gt/``), as depth-eval."""
     pred, gt, _ = load_pair(seq, seq, factor=factor)
     m = depth_metrics(pred=pred, gt=gt)
-    return {
-        'depth_abs_rel': m.abs_rel,
-        'depth_rmse': m.rmse,
-        'depth_a1': m.a1,
-        'depth_a2': m.a2,
-        'depth_a3': m.a3,
-        'depth_temporal': m.temporal,
-    }
+    values = (m.abs_rel, m.rmse, m.a1, m.a2, m.a3, m.temporal)
+    return dict(zip(DEPTH_METRICS, values, strict=True))
 
 
 class _Stage:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from thermbench.pipeline import PipelineResult, is_suite, run_pipeline, run_suite
+from thermbench.pipeline import PipelineResult, load_pipeline, run_pipeline, run_suite
 
 
 def register(sub: Any) -> None:
@@ -32,14 +32,15 @@ def register(sub: Any) -> None:
         type=Path,
         default=Path('out'),
         metavar='DIR',
-        help='where pipeline results go (default out/)',
+        help='where pipeline results go (default out/); never a folder that is, holds or lies '
+        'inside the bag or another file the pipeline reads',
     )
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run a pipeline (or each pipeline of a suite) and say where the report is."""
-    if is_suite(args.pipeline):
+    if 'suite' in load_pipeline(args.pipeline, args.overrides).tables:
         suite = run_suite(args.pipeline, overrides=args.overrides, out_root=args.out)
         for member in suite.members:
             _print_result(member)
