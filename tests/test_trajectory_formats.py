@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import copy
 import logging
+import subprocess
+import sys
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -590,3 +592,30 @@ def test_bag_problems_are_one_line(
     assert cli.main(['ate', spec, str(est_file)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def _thermbench(*argv: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, '-m', 'thermbench', *argv], capture_output=True, text=True, check=False
+    )
+
+
+def test_in_a_real_process_a_warning_is_one_line_and_a_refusal_only_its_error(
+    tmp_path: Path,
+) -> None:
+    gt = _mocap()
+    stamps = gt.stamps_s.copy()
+    stamps[1::7] = stamps[0:-1:7][: len(stamps[1::7])]
+    dup = write(tmp_path / 'gt.txt', Trajectory(stamps * 1e9, gt.xyz, gt.quat_xyzw))
+    cam = _camera(gt)
+    est = write(tmp_path / 'est.txt', cam)
+    done = _thermbench('ate', str(dup), str(est))
+    assert done.returncode == 0
+    err = done.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('WARNING: ')
+    assert 'stamps read as nanoseconds' in err[0] and 'kept, as evo keeps them' in err[0]
+    later = write(tmp_path / 'later.txt', Trajectory(cam.stamps_s + 500, cam.xyz, cam.quat_xyzw))
+    done = _thermbench('ate', str(dup), str(later))
+    assert done.returncode == 2
+    err = done.stderr.strip().splitlines()
+    assert len(err) == 1 and 'no pose within' in err[0]

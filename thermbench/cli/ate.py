@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import tempfile
-from contextlib import suppress
+from contextlib import contextmanager, suppress
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -36,7 +37,7 @@ from thermbench.evaluation.trajectory import (
 )
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Iterator, Sequence
 
     from thermbench.evaluation.trajectory import Spread
 
@@ -145,6 +146,30 @@ def run(args: argparse.Namespace) -> int:
         msg = f'{", ".join(existing)} exist(s); pass --force to replace'
         raise InputError(msg)
     check_writable(files, folders=[args.plot] if args.plot is not None else [])
+    with _warnings_after_success():
+        gt, rows, sessions = _evaluate(args)
+    print(format_table(rows, sessions))
+    if args.json is not None:
+        _write_atomic(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
+    if args.csv is not None:
+        _write_atomic(args.csv, _csv(rows))
+    if args.plot is not None:
+        from thermbench.evaluation.plots import write_figures
+
+        try:
+            written = write_figures(args.plot, gt, rows, fmt=args.fmt)
+        except OSError as err:
+            msg = f'{args.plot}: cannot write figures ({err.strerror or err})'
+            raise ThermbenchError(msg) from None
+        for path in written:
+            print(f'wrote {path}')
+    return 0
+
+
+def _evaluate(
+    args: argparse.Namespace,
+) -> tuple[Trajectory, list[AteResult], list[tuple[str, SessionAte]]]:
+    """The ground truth, one result per estimate (or run), and the sessions."""
     gt = _read(args.groundtruth, args, 'gt')
     options = _options(args)
     rows: list[AteResult] = []
@@ -169,22 +194,37 @@ def run(args: argparse.Namespace) -> int:
             rows.append(
                 ate(groundtruth=gt, estimate=traj, label=label, tracking_csv=tracking, **options)
             )
-    print(format_table(rows, sessions))
-    if args.json is not None:
-        _write_atomic(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
-    if args.csv is not None:
-        _write_atomic(args.csv, _csv(rows))
-    if args.plot is not None:
-        from thermbench.evaluation.plots import write_figures
+    return gt, rows, sessions
 
-        try:
-            written = write_figures(args.plot, gt, rows, fmt=args.fmt)
-        except OSError as err:
-            msg = f'{args.plot}: cannot write figures ({err.strerror or err})'
-            raise ThermbenchError(msg) from None
-        for path in written:
-            print(f'wrote {path}')
-    return 0
+
+class _Held(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__()
+        self.records: list[logging.LogRecord] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.records.append(record)
+
+
+@contextmanager
+def _warnings_after_success() -> Iterator[None]:
+    """Hold the readers' warnings until every estimate is evaluated.
+
+    A refusal is then one line; on success each warning (stamps sorted, nanoseconds
+    read, repeated stamps kept) is said once the work is done.
+    """
+    logger = logging.getLogger('thermbench.evaluation')
+    held = _Held()
+    propagate = logger.propagate
+    logger.addHandler(held)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(held)
+        logger.propagate = propagate
+    for record in held.records:
+        logger.handle(record)
 
 
 def _read(path: Path, args: argparse.Namespace, which: str) -> Trajectory:
