@@ -10,9 +10,12 @@ A sequence (DESIGN.md section 4.2) is what ``convert`` writes and ``run-slam`` r
     SEQ/groundtruth.txt ...      added by the caller (``write_text``, ``write_trajectory``)
 
 ``SequenceWriter`` writes it into ``SEQ.partial/`` and renames it to ``SEQ`` only when
-the with-block ends without an exception, so a directory named ``SEQ`` is always complete.
-PNG encoding (the slow part) runs on a few threads, with a bounded number of frames in
-flight so memory stays flat however long the sequence.
+the with-block ends without an exception and every file the listings name is there, so a
+directory named ``SEQ`` is always complete. While it writes it holds an exclusive lock
+(``fcntl.flock`` on ``.SEQ.lock`` beside it): a second writer of the same ``SEQ`` is
+refused with the first one's pid, and only a ``SEQ.partial`` whose lock nobody holds (left
+by a killed run) is removed. PNG encoding (the slow part) runs on a few threads, with a
+bounded number of frames in flight so memory stays flat however long the sequence.
 
 Trajectories are ``timestamp tx ty tz qx qy qz qw`` lines (camera-to-world), read
 tolerantly (comments, blank lines, comma or tab separators) but strictly (eight finite
@@ -25,7 +28,11 @@ SLAM beyond the list files.
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
+import os
 import re
 import shutil
 import threading
@@ -79,6 +86,93 @@ def _encode_png(path: Path, image: npt.NDArray[Any]) -> None:
     path.write_bytes(buf.tobytes())
 
 
+def _write_error(path: Path, err: OSError) -> InputError:
+    """A failed write as the one-line error the user can act on (a full disk, no rights)."""
+    reason = err.strerror or str(err)
+    hint = (
+        '; free some space or write the sequence elsewhere'
+        if err.errno in {errno.ENOSPC, errno.EDQUOT}
+        else '; choose a writable directory'
+    )
+    return InputError(f'{path}: cannot write ({reason}){hint}')
+
+
+def _write_file(path: Path, text: str) -> None:
+    try:
+        path.write_text(text, encoding='utf-8')
+    except OSError as err:
+        raise _write_error(path, err) from None
+
+
+class _Lock:
+    """An exclusive ``fcntl.flock`` on ``path``, taken without waiting; holds the pid.
+
+    The kernel drops the lock when its holder dies, however it dies, so a lock file that
+    nobody holds is stale whatever it says. The holder deletes the file on release; a
+    writer that locked a file someone deleted meanwhile takes the new one instead.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._fd: int | None = None
+
+    def acquire(self, *, busy: str) -> None:
+        """Take the lock.
+
+        Raises:
+            InputError: Another process holds it (``busy`` says what it is doing, with
+                its pid), or the lock file cannot be created.
+
+        """
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            except OSError as err:
+                raise _write_error(self.path, err) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                owner = os.read(fd, 32).decode('ascii', 'replace').strip()
+                os.close(fd)
+                who = f'pid {owner}' if owner.isdigit() else 'pid unknown'
+                msg = busy.replace('{who}', who)
+                raise InputError(msg) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            try:
+                held, named = os.fstat(fd), self.path.stat()
+                same = (held.st_dev, held.st_ino) == (named.st_dev, named.st_ino)
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # the holder before us removed this file: lock the current one
+        self._fd = fd
+        with contextlib.suppress(OSError):
+            os.ftruncate(fd, 0)
+            os.write(fd, f'{os.getpid()}\n'.encode())
+
+    def release(self) -> None:
+        """Delete the lock file and let go (in that order; see the class docstring)."""
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        with contextlib.suppress(OSError):
+            self.path.unlink()
+        os.close(fd)
+
+
+def staging_paths(path: Path) -> tuple[Path, Path, Path]:
+    """What ``SequenceWriter`` creates and removes beside ``path``: partial, replaced, lock."""
+    path = Path(path)
+    return (
+        path.with_name(f'{path.name}.partial'),
+        path.with_name(f'{path.name}.replaced'),
+        path.with_name(f'.{path.name}.lock'),
+    )
+
+
 class SequenceWriter:
     """Write a TUM RGB-D sequence atomically: ``PATH.partial/``, renamed on success.
 
@@ -121,7 +215,8 @@ class SequenceWriter:
             msg = f'depth factor must be positive, got {depth_factor}'
             raise InputError(msg)
         self.path = Path(path)
-        self.partial = self.path.with_name(self.path.name + '.partial')
+        self.partial, self._replaced, lock = staging_paths(self.path)
+        self._lock = _Lock(lock)
         self.force = force
         self.depth_factor = float(depth_factor)
         self.keep_raw = keep_raw
@@ -129,6 +224,7 @@ class SequenceWriter:
         self.workers = max(int(workers), 0)
         self.source = source
         self._rgb: dict[str, bool] = {}  # stamp name -> has depth
+        self._gt: set[str] = set()  # stamp names with ground-truth depth
         self._pool: ThreadPoolExecutor | None = None
         # PNGs in flight at most: enough to keep every worker busy, few enough that memory
         # stays flat when encoding is slower than producing (add() then waits).
@@ -140,19 +236,32 @@ class SequenceWriter:
         if self.path.exists() and not self.force:
             msg = f'{self.path} exists; pass --force to replace it'
             raise InputError(msg)
-        if self.partial.exists():
-            # Left by a run that was killed; the name says it is ours to remove.
-            _remove(self.partial)
         try:
-            self.partial.mkdir(parents=True)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            msg = f'{self.path.parent}: cannot create the directory ({err.strerror})'
+            raise InputError(msg) from None
+        self._lock.acquire(
+            busy=f'{self.path} is being written by another thermbench process '
+            '({who}); wait for it to finish or choose another output'
+        )
+        try:
+            if self.partial.exists() or self.partial.is_symlink():
+                # Left by a run that was killed (its lock is gone): ours to remove.
+                _remove(self.partial)
+            self.partial.mkdir()
             (self.partial / 'rgb').mkdir()
             if self.keep_raw:
                 (self.partial / 'thermal_raw').mkdir()
             if self.depth_gt:
                 (self.partial / 'depth_gt').mkdir()
         except OSError as err:
+            self._abort()
             msg = f'{self.partial}: cannot create the sequence directory ({err.strerror})'
             raise InputError(msg) from None
+        except BaseException:
+            self._abort()
+            raise
         if self.workers:
             self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix='png')
         self._open = True
@@ -246,6 +355,8 @@ class SequenceWriter:
                 raise ValueError(msg)
             jobs.append((self.partial / 'thermal_raw' / f'{name}.png', raw_arr))
         self._rgb[name] = depth_m is not None
+        if depth_gt_m is not None:
+            self._gt.add(name)
         for path, array in jobs:
             # A copy: callers may reuse their buffers for the next frame.
             self._submit(path, np.array(array, copy=True, order='C'))
@@ -258,7 +369,7 @@ class SequenceWriter:
 
         """
         path = self._extra(name)
-        path.write_text(text, encoding='utf-8')
+        _write_file(path, text)
         return path
 
     def write_json(self, name: str, obj: Any) -> Path:
@@ -281,7 +392,10 @@ class SequenceWriter:
             msg = f'{name} is written by SequenceWriter itself'
             raise ValueError(msg)
         path = self.partial.joinpath(*rel.parts)
-        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise _write_error(path.parent, err) from None
         return path
 
     def _submit(self, path: Path, array: npt.NDArray[Any]) -> None:
@@ -302,8 +416,7 @@ class SequenceWriter:
         try:
             _encode_png(path, array)
         except OSError as err:
-            msg = f'{path}: cannot write ({err.strerror or err})'
-            raise ThermbenchError(msg) from None
+            raise _write_error(path, err) from None
 
     def _raise_failures(self, *, block: bool) -> None:
         """Re-raise the first failed encoding; with ``block``, wait for all of them."""
@@ -316,17 +429,37 @@ class SequenceWriter:
         names = sorted(self._rgb, key=float)
         rgb = [f'{n} rgb/{n}.png\n' for n in names]
         with_depth = [n for n in names if self._rgb[n]]
-        (self.partial / 'rgb.txt').write_text(
-            _list_header('color images', self.source) + ''.join(rgb), encoding='utf-8'
+        _write_file(
+            self.partial / 'rgb.txt', _list_header('color images', self.source) + ''.join(rgb)
         )
         if with_depth:
             depth = [f'{n} depth/{n}.png\n' for n in with_depth]
             assoc = [f'{n} rgb/{n}.png {n} depth/{n}.png\n' for n in with_depth]
-            (self.partial / 'depth.txt').write_text(
-                _list_header('depth maps', self.source) + ''.join(depth), encoding='utf-8'
+            _write_file(
+                self.partial / 'depth.txt', _list_header('depth maps', self.source) + ''.join(depth)
             )
-            (self.partial / 'associations.txt').write_text(''.join(assoc), encoding='utf-8')
+            _write_file(self.partial / 'associations.txt', ''.join(assoc))
+        self._check_complete(names)
         self._publish()
+
+    def _check_complete(self, names: list[str]) -> None:
+        """Refuse to publish a sequence that lacks a file its listings name.
+
+        Every encoding reported success by now, so a missing file means something outside
+        this writer removed it (another process, a user); the sequence is then not what
+        the listings say and must not appear under its final name.
+        """
+        dirs = ['rgb'] + (['thermal_raw'] if self.keep_raw else [])
+        expected = [self.partial / d / f'{n}.png' for n in names for d in dirs]
+        expected += [self.partial / 'depth' / f'{n}.png' for n in names if self._rgb[n]]
+        expected += [self.partial / 'depth_gt' / f'{n}.png' for n in names if n in self._gt]
+        if missing := [p for p in expected if not p.is_file()]:
+            msg = (
+                f'{self.partial}: {len(missing)} of {len(expected)} files the listings name '
+                f'are missing (first: {missing[0].relative_to(self.partial)}); was it changed '
+                f'by another process? {self.path} was not written'
+            )
+            raise ThermbenchError(msg)
 
     def _publish(self) -> None:
         """Rename the finished ``PATH.partial`` to ``PATH`` (replacing it with ``force``)."""
@@ -335,19 +468,22 @@ class SequenceWriter:
             if not self.force:
                 msg = f'{self.path} appeared while writing; pass --force to replace it'
                 raise InputError(msg)
-            old = self.path.with_name(self.path.name + '.replaced')
+            old = self._replaced
             if old.exists():
                 _remove(old)
             self.path.rename(old)
         try:
             self.partial.rename(self.path)
-        except OSError:
+        except OSError as err:
             if old is not None:
                 old.rename(self.path)  # put the previous sequence back
-            raise
-        if old is not None:
-            _remove(old)
+            raise _write_error(self.path, err) from None
         self._open = False
+        try:
+            if old is not None:
+                _remove(old)
+        finally:
+            self._lock.release()
 
     def _shutdown(self) -> None:
         if self._pool is not None:
@@ -355,15 +491,34 @@ class SequenceWriter:
             self._pool = None
 
     def _abort(self) -> None:
+        """Stop the encoders, remove ``PATH.partial`` and let go of the lock.
+
+        Runs for any exception (Ctrl-C and SIGTERM included), so each step runs even when
+        the one before it is interrupted.
+        """
         self._open = False
-        self._shutdown()
-        self._pending.clear()
-        if self.partial.exists():
-            _remove(self.partial)
+        try:
+            self._shutdown()
+        finally:
+            self._pending.clear()
+            try:
+                if self.partial.exists() or self.partial.is_symlink():
+                    _remove(self.partial)
+            finally:
+                self._lock.release()
 
 
 def _remove(path: Path) -> None:
     if path.is_dir() and not path.is_symlink():
+        # An encoder interrupted mid-write may still add a file while the tree goes: retry.
+        for _ in range(3):
+            try:
+                shutil.rmtree(path)
+            except FileNotFoundError:
+                return
+            except OSError:
+                continue
+            return
         shutil.rmtree(path)
     else:
         path.unlink(missing_ok=True)
