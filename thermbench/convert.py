@@ -40,8 +40,9 @@ from thermbench.io.messages import (
     stamp_ns,
     to_rgb,
 )
+from thermbench.io.paths import check_output_apart
 from thermbench.io.topics import TopicChoice, choose_topics
-from thermbench.io.tum import SequenceWriter
+from thermbench.io.tum import SequenceWriter, staging_paths
 from thermbench.progress import progress
 from thermbench.slam.settings import orbslam3_settings
 from thermbench.sync import Pair, StreamAssociator
@@ -131,7 +132,11 @@ class ConvertOptions:
 
 @dataclass
 class ConvertReport:
-    """What a conversion read, wrote and dropped (also written as ``thermbench.json``)."""
+    """What a conversion read, wrote and dropped (also written as ``thermbench.json``).
+
+    ``depth_frames_empty`` counts depth frames without one valid pixel (all NaN, infinite
+    or 0): kept, as the recording has them, but warned about once.
+    """
 
     sequence: str
     bag: str
@@ -139,6 +144,7 @@ class ConvertReport:
     frames_written: int = 0
     thermal_frames: int = 0
     depth_frames: int = 0
+    depth_frames_empty: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
     nuc_events: list[dict[str, float | int | None]] = field(default_factory=list)
     groundtruth_poses: int = 0
@@ -164,6 +170,7 @@ def convert_bag(
     """
     opts = options or ConvertOptions()
     _check_options(opts)
+    _check_apart(bag_path, out, opts)
     started = time.perf_counter()
     model_refine, _, after_spec = opts.refine.partition('+')
     uses_model = model_refine == MODEL
@@ -315,7 +322,18 @@ def convert_bag(
                         emit(assoc.push_master(t, _Frame(raw, image, predicted)))
                     else:
                         report.depth_frames += 1
-                        emit(assoc.push_other(t, _depth_metres(msg, topic)))
+                        depth = _depth_metres(msg, topic)
+                        if not np.any(depth > 0):
+                            if not report.depth_frames_empty:
+                                log.warning(
+                                    'depth topic %s: the frame at %.6f s holds no valid depth '
+                                    '(every pixel NaN, infinite or 0); frames like it are kept '
+                                    'and counted as depth_frames_empty in thermbench.json',
+                                    topic,
+                                    t,
+                                )
+                            report.depth_frames_empty += 1
+                        emit(assoc.push_other(t, depth))
                 emit(assoc.finish())
             except BaseException:
                 stage.abort()  # nothing may still write into the partial directory
@@ -481,6 +499,23 @@ def _check_options(opts: ConvertOptions) -> None:
         raise InputError(msg)
 
 
+def _check_apart(bag_path: Path, out: Path, opts: ConvertOptions) -> None:
+    """Refuse an ``out`` that would replace or hold what the conversion reads.
+
+    ``--force`` removes ``out`` and the writer clears a stale ``out.partial``, so either
+    being the bag (or a folder holding it) would delete the recording. Checked before
+    anything is read, whatever the flags.
+    """
+    inputs = [bag_path] + [
+        Path(p)
+        for p in (opts.intrinsics, opts.extrinsics, opts.model, opts.refine_model)
+        if p is not None and Path(p).exists()
+    ]
+    check_output_apart(out, inputs, what='OUT')
+    for staging in staging_paths(out):
+        check_output_apart(staging, inputs, what="OUT's staging directory")
+
+
 def _window(bag: Bag, opts: ConvertOptions) -> tuple[int | None, int | None]:
     start = bag.start_ns or 0
     lo = None if opts.start_s is None else start + round(opts.start_s * 1e9)
@@ -624,7 +659,9 @@ def _groundtruth(  # noqa: PLR0917 - private, one caller
             tracked = _tracked_frame(msg, msgtype, thermal_frame, tf)
         t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
         stamps.append(t)
-        poses.append(pose_message_to_matrix(msg, msgtype=msgtype))
+        poses.append(
+            pose_message_to_matrix(msg, msgtype=msgtype, topic=f'{topic} in {bag.path.name}')
+        )
     if tracked is None:
         msg_ = (
             f'ground-truth topic {topic} has no message in the converted time window; '

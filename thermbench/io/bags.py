@@ -323,7 +323,7 @@ class Bag:
         tree = StaticTransforms()
         if topic in self.topics and self.topics[topic].msgtype == TF_MESSAGE:
             for _, _, msg in self.messages([topic]):
-                tree.add_message(msg)
+                tree.add_message(msg, topic=f'{topic} in {self.path.name}')
         return tree
 
     # -- internals ----------------------------------------------------------------------

@@ -256,6 +256,12 @@ def camera_info_to_intrinsics(msg: Any, *, topic: str | None = None) -> Intrinsi
     model = str(msg.distortion_model) or 'plumb_bob'
     width, height = int(msg.width), int(msg.height)
     where = topic or 'camera_info'
+    if not (np.isfinite(k).all() and np.isfinite(d).all()):
+        msg_ = (
+            f'{where}: the calibration holds NaN or infinity (K={k.tolist()}, D={d}); '
+            'recalibrate the camera or pass its intrinsics explicitly'
+        )
+        raise InputError(msg_)
     if k.size != 9 or k[0] <= 0 or k[4] <= 0 or width <= 0 or height <= 0:
         msg_ = (
             f'{where}: carries no calibration (size {width}x{height}, '
@@ -308,16 +314,58 @@ def stamp_ns(msg: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def pose_to_matrix(pose: Any) -> FloatArray:
-    """A ``geometry_msgs/Pose`` as a 4x4 transform."""
+def _checked_matrix(
+    translation: tuple[float, ...], quat: tuple[float, ...], what: str
+) -> FloatArray:
+    """``pose_matrix`` of values from a message, refused unless they describe a pose.
+
+    Recorders write NaN for "no pose" and an all-zero quaternion for "no orientation";
+    neither is a rotation, and scipy would either fail with a bare ``ValueError`` or
+    carry the NaN into every later result. A quaternion a little off unit length
+    (float32 rounding) is normalised, as ``read_extrinsics`` does.
+
+    Raises:
+        InputError: A NaN or infinite value, or a quaternion far from unit length.
+
+    """
+    t = np.asarray(translation, dtype=np.float64)
+    q = np.asarray(quat, dtype=np.float64)
+    if not (np.isfinite(t).all() and np.isfinite(q).all()):
+        msg = (
+            f'{what} holds NaN or infinity (translation {t.tolist()}, quaternion '
+            f'{q.tolist()}); the recording has no valid pose there'
+        )
+        raise InputError(msg)
+    norm = float(np.linalg.norm(q))
+    if not 0.9 < norm < 1.1:
+        msg = (
+            f'{what} has a quaternion (x y z w) {q.tolist()} of length {norm:.4g}, not a '
+            'rotation; the recording has no valid orientation there'
+        )
+        raise InputError(msg)
+    return pose_matrix(t, q / norm)
+
+
+def pose_to_matrix(pose: Any, *, what: str = 'a pose') -> FloatArray:
+    """A ``geometry_msgs/Pose`` as a 4x4 transform.
+
+    Raises:
+        InputError: NaN, infinity or no rotation in it; ``what`` names it in the message.
+
+    """
     p, q = pose.position, pose.orientation
-    return pose_matrix((p.x, p.y, p.z), (q.x, q.y, q.z, q.w))
+    return _checked_matrix((p.x, p.y, p.z), (q.x, q.y, q.z, q.w), what)
 
 
-def transform_to_matrix(transform: Any) -> FloatArray:
-    """A ``geometry_msgs/Transform`` as a 4x4 transform."""
+def transform_to_matrix(transform: Any, *, what: str = 'a transform') -> FloatArray:
+    """A ``geometry_msgs/Transform`` as a 4x4 transform.
+
+    Raises:
+        InputError: NaN, infinity or no rotation in it; ``what`` names it in the message.
+
+    """
     t, q = transform.translation, transform.rotation
-    return pose_matrix((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
+    return _checked_matrix((t.x, t.y, t.z), (q.x, q.y, q.z, q.w), what)
 
 
 def pose_stamped_to_matrix(msg: Any) -> FloatArray:
@@ -325,24 +373,28 @@ def pose_stamped_to_matrix(msg: Any) -> FloatArray:
     return pose_to_matrix(msg.pose)
 
 
-def pose_message_to_matrix(msg: Any, *, msgtype: str) -> FloatArray:
+def pose_message_to_matrix(msg: Any, *, msgtype: str, topic: str | None = None) -> FloatArray:
     """The pose any ground-truth message type carries, as a 4x4 transform.
 
     Args:
         msg: A deserialised message.
         msgtype: One of :data:`POSE_TYPES` (``PoseStamped``, ``PoseWithCovarianceStamped``,
             ``Odometry``, ``TransformStamped``).
+        topic: Named in error messages (with the message's stamp).
 
     Raises:
-        InputError: ``msgtype`` carries no pose.
+        InputError: ``msgtype`` carries no pose, or the pose holds NaN or no rotation.
 
     """
+    header = getattr(msg, 'header', None)
+    stamp = f' stamped {stamp_ns(msg) * 1e-9:.6f} s' if header is not None else ''
+    what = f'the pose{_where(topic)}{stamp}'
     if msgtype == POSE_STAMPED:
-        return pose_to_matrix(msg.pose)
+        return pose_to_matrix(msg.pose, what=what)
     if msgtype in {POSE_WITH_COVARIANCE_STAMPED, ODOMETRY}:
-        return pose_to_matrix(msg.pose.pose)
+        return pose_to_matrix(msg.pose.pose, what=what)
     if msgtype == TRANSFORM_STAMPED:
-        return transform_to_matrix(msg.transform)
+        return transform_to_matrix(msg.transform, what=what)
     kinds = ', '.join(t.rsplit('/', 1)[-1] for t in POSE_TYPES)
     msg_ = f'{msgtype} carries no pose; ground truth must be one of {kinds}'
     raise InputError(msg_)
@@ -370,13 +422,20 @@ class StaticTransforms:
         """Add ``T_parent_child`` (4x4)."""
         self._parent[_frame(child)] = (_frame(parent), np.asarray(matrix, dtype=np.float64))
 
-    def add_message(self, msg: Any) -> None:
-        """Add every transform of a ``tf2_msgs/TFMessage``."""
+    def add_message(self, msg: Any, *, topic: str | None = None) -> None:
+        """Add every transform of a ``tf2_msgs/TFMessage``.
+
+        Raises:
+            InputError: A transform holds NaN or no rotation (``topic`` is named).
+
+        """
         for tf in msg.transforms:
+            parent, child = str(tf.header.frame_id), str(tf.child_frame_id)
+            what = f'the transform {parent!r} -> {child!r}{_where(topic)}'
             self.add(
-                parent=str(tf.header.frame_id),
-                child=str(tf.child_frame_id),
-                matrix=transform_to_matrix(tf.transform),
+                parent=parent,
+                child=child,
+                matrix=transform_to_matrix(tf.transform, what=what),
             )
 
     @property
