@@ -252,11 +252,13 @@ def test_model_options_that_cannot_work_are_one_line(
 def test_refine_model_plus_steps_applies_them_to_the_models_image(
     ffc_bag: Path, tmp_path: Path
 ) -> None:
-    # refined = the normalised frame (fixed 21000..22000 counts), then equalize on it.
+    # refined = the normalised frame (fixed 21000..22000 counts), then equalize on it;
+    # the offset keeps depth positive where counts fall below 21000.
     model = fx.affine(
         tmp_path / 'affine.onnx',
         width=160,
         height=128,
+        offset=2.0,
         metadata={'thermbench.input': 'fixed:21000,22000', 'thermbench.max_depth': '100'},
     )
     plain, steps = tmp_path / 'plain', tmp_path / 'steps'

@@ -526,7 +526,7 @@ class DepthModel:
         """Run one frame (H, W) of raw counts; the state moves on.
 
         Raises:
-            ModelError: The prediction holds NaN or infinity.
+            ModelError: The prediction holds NaN, infinity or negative depth.
             InputError: The frame is not the camera's size.
 
         """
@@ -591,6 +591,15 @@ class DepthModel:
         c = self.contract
         lo, hi = 1.0 / c.max_depth, 1.0 / c.min_depth
         values = self._finite(out, 'depth')
+        if values.min() < 0:
+            # Clamping would turn it into min_depth everywhere: a plausible-looking lie.
+            msg = (
+                f'model {self.path}: the {c.output_kind!r} output is negative (min '
+                f'{float(values.min()):.3g}) at frame {self.frames - 1}; {c.output_kind} '
+                'must be in front of the camera: check the model and its '
+                f'{OUTPUT_KEY} metadata'
+            )
+            raise ModelError(msg)
         if c.output_kind == 'inverse_depth':
             inv = np.clip(values, lo, hi)
         else:
