@@ -143,6 +143,33 @@ def build_scenario(options: SimOptions) -> tuple[Scenario, np.random.SeedSequenc
     return scenario, seeds
 
 
+def _check_replaceable(out: Path, fmt: BagFormat) -> None:
+    """Refuse ``--force`` onto a directory that is not a ROS2 bag.
+
+    ``force`` removes ``out`` whole. A file under the bag's name is the user's explicit
+    choice; a directory may be a folder of their recordings, so only a ROS2 bag directory
+    (``metadata.yaml`` beside its storage files, no subfolders) is replaced.
+
+    Raises:
+        InputError: ``out`` is a directory and not such a bag, or ``fmt`` is a one-file
+            format and ``out`` a directory.
+
+    """
+    if out.is_symlink() or not out.is_dir():
+        return  # nothing there, a file, or a link (removing a link keeps what it points to)
+    is_bag = (
+        fmt == 'ros2'
+        and (out / 'metadata.yaml').is_file()
+        and not any(p.is_dir() for p in out.iterdir())
+    )
+    if not is_bag:
+        msg = (
+            f'OUT {out} is a directory that is not a ROS2 bag; --force replaces a bag, never '
+            'a folder (it may hold your recordings): choose another OUT'
+        )
+        raise InputError(msg)
+
+
 def simulate(
     out: Path,
     options: SimOptions,
@@ -162,6 +189,8 @@ def simulate(
     ``compression`` is the bag's chunk compression (see ``BagWriter``).
 
     """
+    if force:
+        _check_replaceable(Path(out), fmt)
     scenario, seeds = build_scenario(options)
     duration = options.duration_s if options.duration_s is not None else scenario.duration_s
     if not duration > 0:
