@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.io.paths import check_output_apart
 
 _NO_TORCH = (
     'thermbench {cmd} needs PyTorch: pip install -e .[train] '
@@ -71,7 +72,7 @@ def _need_torch(cmd: str) -> None:
 
 def run_train(args: argparse.Namespace) -> int:
     """Train, then say where the checkpoints are."""
-    from thermbench.train.config import load_config
+    from thermbench.train.config import check_output, data_inputs, load_config
 
     overrides: dict[str, dict[str, Any]] = {}
     if args.steps is not None:
@@ -87,6 +88,11 @@ def run_train(args: argparse.Namespace) -> int:
     if train_over:
         overrides['train'] = train_over
     config = load_config(args.config, overrides)  # validated before torch loads
+    out = check_output(config)
+    if args.export is not None:
+        check_output_apart(
+            args.export, [*data_inputs(config), out / 'best.pt', out / 'last.pt'], what='--export'
+        )
     _need_torch('train')
     from thermbench.train.trainer import train
 
@@ -103,6 +109,7 @@ def run_export(args: argparse.Namespace) -> int:
     if not args.checkpoint.is_file():
         msg = f'{args.checkpoint}: no such checkpoint'
         raise InputError(msg)
+    check_output_apart(args.output, [args.checkpoint], what='--output')
     _need_torch('export')
     return _export(args.checkpoint, args.output, check_frames=args.check_frames, fps=args.fps)
 

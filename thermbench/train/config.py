@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from thermbench.errors import InputError
+from thermbench.io.paths import check_output_apart
 from thermbench.train.data import Augment
 
 Encoder = Literal['efficientnet_b0', 'mobilenet', 'resnet8']
@@ -307,3 +308,51 @@ def load_config(path: Path, overrides: dict[str, dict[str, Any]] | None = None) 
     for table, values in (overrides or {}).items():
         data.setdefault(table, {}).update(values)
     return config_from_dict(data, base=Path.cwd())
+
+
+def expand_sequences(config: TrainConfig, patterns: tuple[str, ...]) -> list[Path]:
+    """``[data]`` sequence entries as directories, globs expanded (sorted).
+
+    Raises:
+        InputError: An entry matches nothing.
+
+    """
+    out: list[Path] = []
+    for pat in patterns:
+        full = config.path(pat)
+        if any(c in pat for c in '*?['):
+            anchor = next(p for p in full.parents if not any(c in p.name for c in '*?['))
+            hits = sorted(anchor.glob(str(full.relative_to(anchor))))
+        else:
+            hits = [full]
+        if not hits:
+            msg = f'[data] {pat!r} matches no sequence'
+            raise InputError(msg)
+        out += hits
+    return out
+
+
+def data_inputs(config: TrainConfig) -> list[Path]:
+    """Everything a run reads besides its own output: sequences, the sim cache, ``init``."""
+    inputs = expand_sequences(config, config.data.sequences + config.data.val_sequences)
+    if config.data.simulate is not None:
+        inputs.append(config.path(config.data.simulate.dir))
+    if config.train.init:
+        inputs.append(config.path(config.train.init))
+    return inputs
+
+
+def check_output(config: TrainConfig) -> Path:
+    """The run's output directory, refused when it is, holds or lies inside its data.
+
+    Returns:
+        ``[train] output``, resolved.
+
+    Raises:
+        InputError: The output overlaps a sequence, the simulation cache or ``init``;
+            or a ``[data]`` entry matches nothing.
+
+    """
+    out = config.path(config.train.output)
+    check_output_apart(out, data_inputs(config), what='the training output')
+    return out

@@ -26,7 +26,7 @@ import torch
 
 from thermbench.errors import InputError
 from thermbench.evaluation.depth import DepthMetrics, depth_metrics
-from thermbench.train.config import ModelConfig, TrainConfig
+from thermbench.train.config import ModelConfig, TrainConfig, check_output, expand_sequences
 from thermbench.train.data import (
     ClipSampler,
     Sequence,
@@ -65,26 +65,10 @@ class TrainResult:
     history: list[dict[str, Any]] = field(default_factory=list)
 
 
-def _expand(config: TrainConfig, patterns: tuple[str, ...]) -> list[Path]:
-    out: list[Path] = []
-    for pat in patterns:
-        full = config.path(pat)
-        if any(c in pat for c in '*?['):
-            anchor = next(p for p in full.parents if not any(c in p.name for c in '*?['))
-            hits = sorted(anchor.glob(str(full.relative_to(anchor))))
-        else:
-            hits = [full]
-        if not hits:
-            msg = f'[data] {pat!r} matches no sequence'
-            raise InputError(msg)
-        out += hits
-    return out
-
-
 def training_sequences(config: TrainConfig) -> tuple[list[Path], list[Path]]:
     """The training and validation sequence directories (rendering simulated ones)."""
-    train_dirs = _expand(config, config.data.sequences)
-    val_dirs = _expand(config, config.data.val_sequences)
+    train_dirs = expand_sequences(config, config.data.sequences)
+    val_dirs = expand_sequences(config, config.data.val_sequences)
     sim = config.data.simulate
     if sim is not None:
         kwargs: dict[str, Any] = {
@@ -222,7 +206,7 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
     """
     log = log or sys.stderr
     torch.set_num_threads(config.train.threads)
-    out = config.path(config.train.output)
+    out = check_output(config)
     last, best = out / 'last.pt', out / 'best.pt'
     if last.exists() and not resume:
         msg = f'{out}: holds a run already; pass --resume to continue it or pick another output'
