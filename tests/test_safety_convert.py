@@ -566,3 +566,15 @@ def test_an_interruption_removes_the_partial_stops_the_encoders_and_unlocks(
     with SequenceWriter(out) as seq:  # the next run is not locked out
         seq.add(0.0, *_frame(0))
     _assert_complete(out)
+
+
+def test_sigterm_during_convert_removes_the_partial_and_the_lock(
+    slow_bag: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / 'seq'
+    proc = _start_and_pause(slow_bag, out)
+    proc.send_signal(signal.SIGTERM)  # delivered when it runs again, mid-conversion
+    proc.send_signal(signal.SIGCONT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 143, stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
