@@ -561,8 +561,13 @@ def trajectory_text(stamps_s: npt.ArrayLike, poses: npt.ArrayLike, *, header: bo
 def write_trajectory(
     path: Path, stamps_s: npt.ArrayLike, poses: npt.ArrayLike, *, header: bool = True
 ) -> None:
-    """Write a TUM trajectory file (see ``trajectory_text``)."""
-    Path(path).write_text(trajectory_text(stamps_s, poses, header=header), encoding='utf-8')
+    """Write a TUM trajectory file (see ``trajectory_text``).
+
+    Raises:
+        InputError: The file cannot be written (a full disk, no rights).
+
+    """
+    _write_file(Path(path), trajectory_text(stamps_s, poses, header=header))
 
 
 _SPLIT = re.compile(r'[\s,]+')
