@@ -196,7 +196,11 @@ class SequenceWriter:
             the sequence is written.
 
     Raises:
-        InputError: ``path`` exists and ``force`` is False (raised on entering).
+        InputError: On entering: ``path`` exists and ``force`` is False, or another
+            process is writing ``path`` (the message gives its pid). On leaving: a file
+            could not be written (a full disk, no rights).
+        ThermbenchError: On leaving: a file the listings name is missing; nothing is
+            published.
 
     """
 
