@@ -619,3 +619,19 @@ def test_in_a_real_process_a_warning_is_one_line_and_a_refusal_only_its_error(
     assert done.returncode == 2
     err = done.stderr.strip().splitlines()
     assert len(err) == 1 and 'no pose within' in err[0]
+
+
+def test_the_tum_benchmarks_comment_lines_read_as_tum(tmp_path: Path) -> None:
+    gt = _mocap(n=50)
+    path = tmp_path / 'groundtruth.txt'
+    head = "# ground truth trajectory\n# file: 'rgbd_dataset_freiburg1_xyz.bag', 100 Hz\n"
+    head += '# timestamp tx ty tz qx qy qz qw\n'
+    rows = [
+        ' '.join(f'{v:.4f}' for v in (s, *p, *q))
+        for s, p, q in zip(gt.stamps_s, gt.xyz, gt.quat_xyzw, strict=True)
+    ]
+    path.write_text(head + '\n'.join(rows) + '\n')
+    t = read_trajectory(path)
+    evo = file_interface.read_tum_trajectory_file(path)
+    np.testing.assert_array_equal(t.stamps_s, evo.timestamps)
+    np.testing.assert_array_equal(t.xyz, evo.positions_xyz)

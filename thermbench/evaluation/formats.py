@@ -154,8 +154,6 @@ def _finish(
         # APE after se3/sim3 alignment) are the same as after sorting.
         notes.append(f'{back} stamp(s) step back: sorted')
         stamps, xyz, quat_xyzw, norms = stamps[order], xyz[order], quat_xyzw[order], norms[order]
-        if numbers is not None:
-            numbers = [numbers[i] for i in order]
     same_stamp = np.diff(stamps) == 0
     same_pose = (xyz[1:] == xyz[:-1]).all(axis=1) & (quat_xyzw[1:] == quat_xyzw[:-1]).all(axis=1)
     repeated = np.r_[False, same_stamp & same_pose]
@@ -179,8 +177,8 @@ def _finish(
 
 
 def _scaled(stamps: Array, scale: float) -> Array:
-    # Dividing by 1e9, as evo's EuRoC reader does, is exact where multiplying by 1e-9
-    # is not: the same stamps give the same matches.
+    # Dividing by 1e9, as evo's EuRoC reader does, rounds once where multiplying by 1e-9
+    # rounds twice: stamps equal to evo's give evo's matches.
     return stamps / 1e9 if scale == 1e-9 else stamps * scale
 
 
@@ -201,7 +199,7 @@ def _read_table(path: Path) -> _Table:
     numbers: list[int] = []
     last_comment: str | None = None
     header: list[str] | None = None
-    commas = ',' in text
+    commas = False
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if not stripped:
@@ -210,10 +208,13 @@ def _read_table(path: Path) -> _Table:
             if not rows:
                 last_comment = stripped.lstrip('#').strip()
             continue
-        if not rows and last_comment is not None:
-            header = _header_names(last_comment)
+        comma = ',' in stripped
+        if not rows:
+            commas = comma  # what the first pose line is separated by
+            if last_comment is not None:
+                header = _header_names(last_comment)
         # str.split is several times faster than the regular expression
-        rows.append([f for f in _SPLIT.split(stripped) if f] if commas else stripped.split())
+        rows.append([f for f in _SPLIT.split(stripped) if f] if comma else stripped.split())
         numbers.append(number)
     if not rows:
         msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
@@ -740,7 +741,8 @@ def _tf_trajectory(bag: object, tf_topic: str, chain: str, where: str, label: st
     rot = Rotation.from_matrix(total[:, :3, :3])
     return _finish(
         where,
-        grid.astype(np.float64) * 1e-9,
+        # evo's arithmetic (sec + nanosec * 1e-9), for equal stamps
+        (grid // 1_000_000_000).astype(np.float64) + (grid % 1_000_000_000) * 1e-9,
         total[:, :3, 3],
         rot.as_quat(),
         None,
