@@ -225,3 +225,51 @@ def test_an_output_under_a_file_is_refused(
     assert cli.main(['ate', str(gt_file), str(est), '--csv', str(target)]) == 2
     captured = capsys.readouterr()
     assert 'is not a directory' in captured.err and captured.out == ''
+
+
+@pytest.fixture
+def full_disk(tmp_path: Path) -> Iterator[Path]:
+    """A folder on a tiny tmpfs filled to the last byte (root only; skipped otherwise)."""
+    folder = tmp_path / 'full'
+    folder.mkdir()
+    if os.geteuid() != 0:
+        pytest.skip('mounting a tmpfs needs root')
+    done = subprocess.run(
+        ['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(folder)],
+        capture_output=True,
+        check=False,
+    )
+    if done.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.decode().strip()}')
+    try:
+        fd = os.open(folder / 'filler', os.O_WRONLY | os.O_CREAT)
+        try:
+            while os.write(fd, b'\0' * 4096):
+                pass
+        except OSError:
+            pass  # full
+        finally:
+            os.close(fd)
+        yield folder
+    finally:
+        subprocess.run(['umount', str(folder)], check=False)
+
+
+@pytest.mark.parametrize('flag', ['--json', '--csv', '--plot'])
+def test_ate_onto_a_full_disk_is_one_line_and_exit_2(
+    tmp_path: Path, gt_file: Path, full_disk: Path, flag: str
+) -> None:
+    est = write(tmp_path / 'est.txt', orbslam_like(make_gt(n=300), scale=1.0))
+    target = full_disk / ('figs' if flag == '--plot' else 'out')
+    done = subprocess.run(
+        [sys.executable, '-m', 'thermbench', 'ate', str(gt_file), str(est), flag, str(target)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert done.returncode == 2
+    err = done.stderr.strip().splitlines()
+    assert len(err) == 1 and 'Traceback' not in done.stderr
+    assert 'No space left on device' in err[0] and 'free space' in err[0]
+    left = sorted(p.name for p in full_disk.rglob('*') if p.is_file())
+    assert left == ['filler']  # no temporary file, no half-written output

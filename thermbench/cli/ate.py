@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from thermbench.errors import InputError, ThermbenchError
+from thermbench.errors import InputError
 from thermbench.evaluation.formats import FORMATS, Trajectory, read_trajectory, split_bag_spec
 from thermbench.evaluation.trajectory import (
     ALIGNMENTS,
@@ -159,8 +159,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             written = write_figures(args.plot, gt, rows, fmt=args.fmt)
         except OSError as err:
-            msg = f'{args.plot}: cannot write figures ({err.strerror or err})'
-            raise ThermbenchError(msg) from None
+            # A full disk: a read-only or missing place was refused before the work.
+            why = err.strerror or err
+            msg = f'{args.plot}: cannot write figures ({why}); free space or choose another --plot'
+            raise InputError(msg) from None
         for path in written:
             print(f'wrote {path}')
     return 0
@@ -429,8 +431,8 @@ def _write_atomic(path: Path, text: str) -> None:
     except OSError as err:
         with suppress(OSError):  # on a read-only file system even this fails
             tmp.unlink(missing_ok=True)
-        msg = f'{path}: cannot write ({err.strerror or err})'
-        raise ThermbenchError(msg) from None
+        msg = f'{path}: cannot write ({err.strerror or err}); free space or choose another path'
+        raise InputError(msg) from None
 
 
 def _options(args: argparse.Namespace) -> dict[str, Any]:
