@@ -32,6 +32,7 @@ import contextlib
 import errno
 import fcntl
 import json
+import logging
 import os
 import re
 import shutil
@@ -55,6 +56,8 @@ if TYPE_CHECKING:
     from types import TracebackType
 
     from thermbench.geometry import FloatArray
+
+log = logging.getLogger(__name__)
 
 #: The list files ``SequenceWriter`` owns; ``write_text`` may not replace them.
 LIST_FILES = ('rgb.txt', 'depth.txt', 'associations.txt')
@@ -508,6 +511,10 @@ class SequenceWriter:
             try:
                 if self.partial.exists() or self.partial.is_symlink():
                     _remove(self.partial)
+            except OSError as err:
+                # Never hide the exception that brought us here; the next run removes
+                # the partial directory as stale once the lock is gone.
+                log.warning('could not remove %s: %s', self.partial, err)
             finally:
                 self._lock.release()
 
