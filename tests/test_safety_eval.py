@@ -273,3 +273,13 @@ def test_ate_onto_a_full_disk_is_one_line_and_exit_2(
     assert 'No space left on device' in err[0] and 'free space' in err[0]
     left = sorted(p.name for p in full_disk.rglob('*') if p.is_file())
     assert left == ['filler']  # no temporary file, no half-written output
+
+
+def test_a_sequence_folder_with_only_unfinished_sessions_says_so(
+    tmp_path: Path, gt_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    session = _session(tmp_path, 'partial')
+    assert cli.main(['ate', str(gt_file), str(session.parent)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert 'only unfinished sessions here: 20260101-000000.partial; see --allow-partial' in err[0]

@@ -357,6 +357,16 @@ def _unfinished(run_dir: Path) -> str | None:
     return None
 
 
+def _unfinished_hint(folder: Path) -> str:
+    """`` (only unfinished sessions here: ...)`` for a sequence's folder without a result."""
+    names = sorted(p.name for p in folder.glob('*.partial')) + sorted(
+        p.name for p in folder.glob('*.failed')
+    )
+    if not names:
+        return ''
+    return f' (only unfinished sessions here: {", ".join(names)}; see --allow-partial)'
+
+
 def is_session(path: Path) -> bool:
     """Whether ``path`` is a ``run-slam`` session (a directory of ``run_NN`` directories)."""
     return Path(path).is_dir() and bool(run_directories(path))
@@ -377,7 +387,7 @@ def resolve_estimate(path: Path) -> tuple[Path, Path | None]:
                 f'{path}: no {CAMERA_TRAJECTORY} here; pass a TUM trajectory file, a run '
                 'directory (run_NN) or a session directory'
             )
-            raise InputError(msg)
+            raise InputError(msg + _unfinished_hint(path))
         path = traj
     elif not path.is_file():
         msg = f'{path}: no such estimate file'
@@ -738,7 +748,7 @@ def ate_session(
     runs = run_directories(session) if session.is_dir() else []
     if not runs:
         msg = f'{session}: no run_NN directories; pass a run-slam session directory'
-        raise InputError(msg)
+        raise InputError(msg + _unfinished_hint(session))
     state = check_session_state(session, allow_partial=allow_partial)
     total = runs_listed(runs[0].parent)
     gt = _as_trajectory(groundtruth, 'ground truth', stamp_scale)
