@@ -13,20 +13,37 @@ it moved the wrong way by more than its tolerance::
 (allowed change: the larger of ``tolerance`` and ``relative`` times the baseline value).
 ORB-SLAM3's spread between runs is absorbed by repeats and medians ([slam] runs), not by
 loose tolerances.
+
+A failed ORB-SLAM3 run is left out of every median, so it is a failure of its own: every
+pipeline checks ``runs_failed`` against 0, unless its ``[regress]`` has a ``runs_failed``
+rule of its own (``tolerance = 1`` lets one run fail). Everything is checked before the
+first pipeline runs: each ``[regress]`` metric is one the pipeline reports, and the
+baseline is an object whose ``"pipelines"`` each hold ``"metrics"``, finite numbers for
+every metric checked. ``--update-baseline`` records each value to ``BASELINE_DIGITS``
+significant digits, so that the file it writes is the committed file, and records nothing
+from a pipeline whose runs failed or whose metric could not be measured.
 """
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import xml.etree.ElementTree as ET
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.pipeline import Pipeline, expand, load_pipeline, run_pipeline
+from thermbench.pipeline import DEPTH_METRICS, Plan, check_out, execute, prepare_all
+
+#: Significant digits of a recorded baseline value (ORB-SLAM3 varies in the third).
+BASELINE_DIGITS = 4
+#: ``runs_failed`` where a pipeline's ``[regress]`` says nothing of it: no run may fail.
+FAILED_RUNS_RULE: dict[str, Any] = {'better': 'lower', 'tolerance': 0.0}
+_RULE_KEYS = ('better', 'tolerance', 'relative')
 
 
 @dataclass(frozen=True)
@@ -57,20 +74,39 @@ class RegressReport:
         return not self.errors and all(c.passed for c in self.checks)
 
 
-def _rules(pipe: Pipeline) -> dict[str, dict[str, Any]]:
-    path = pipe.path
-    rules = pipe.table('regress')
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _rules(plan: Plan) -> dict[str, dict[str, Any]]:
+    """``[regress]``, checked against the metrics the pipeline reports."""
+    path = plan.pipe.path
+    rules = plan.pipe.table('regress')
     for metric, rule in rules.items():
+        if metric not in plan.metrics:
+            if metric in DEPTH_METRICS:
+                hint = 'it is measured only with [convert] depth = "model"'
+            elif close := difflib.get_close_matches(metric, sorted(plan.metrics), n=1):
+                hint = f'did you mean {close[0]}?'
+            else:
+                hint = f'it reports {", ".join(sorted(plan.metrics))}'
+            msg = f'{path}: [regress] {metric} is not a metric this pipeline reports; {hint}'
+            raise InputError(msg)
         if not isinstance(rule, dict) or rule.get('better') not in ('lower', 'higher'):
             msg = (
                 f'{path}: [regress] {metric} must be a table like {{ better = "lower", '
                 'tolerance = 0.03 }'
             )
             raise InputError(msg)
-        for key in rule:
-            if key not in ('better', 'tolerance', 'relative'):
+        for key, value in rule.items():
+            if key not in _RULE_KEYS:
                 msg = (
                     f'{path}: [regress] {metric}: unknown key {key!r} (better, tolerance, relative)'
+                )
+                raise InputError(msg)
+            if key != 'better' and not (_is_number(value) and math.isfinite(value) and value >= 0):
+                msg = (
+                    f'{path}: [regress] {metric}: {key} must be a number, 0 or more, got {value!r}'
                 )
                 raise InputError(msg)
     return rules
@@ -80,7 +116,7 @@ def _check(
     pipeline: str, metric: str, value: float | None, baseline: float | None, rule: dict[str, Any]
 ) -> Check:
     better = str(rule['better'])
-    if baseline is None:
+    if baseline is None or not math.isfinite(baseline):
         return Check(
             pipeline,
             metric,
@@ -114,6 +150,81 @@ def _check(
     return Check(pipeline, metric, value, baseline, allowed, better, not worse, text)
 
 
+def read_baseline(path: Path, *, rerecorded: frozenset[str] = frozenset()) -> dict[str, Any]:
+    """A baseline file's ``"pipelines"``, after checking its form.
+
+    Args:
+        path: The file; one that does not exist reads as no pipelines.
+        rerecorded: Pipelines whose values are about to be replaced: only their form is
+            checked, not their numbers.
+
+    Returns:
+        Pipeline name to its entry (``{"file": ..., "metrics": {name: number}}``).
+
+    Raises:
+        InputError: Not a file, not UTF-8 JSON, not an object of that form, or a metric
+            that is not a finite number (null, NaN, text); one line naming the entry.
+
+    """
+    if not path.exists():
+        return {}
+    fix = 'fix it, or delete it and record a new one with --update-baseline'
+    try:
+        text = path.read_bytes().decode('utf-8')
+        stored = json.loads(text)
+    except IsADirectoryError:
+        msg = f'baseline {path} is a directory, not a baseline file'
+        raise InputError(msg) from None
+    except OSError as err:
+        msg = f'baseline {path} cannot be read: {err.strerror or err}'
+        raise InputError(msg) from None
+    except UnicodeDecodeError:
+        msg = f'baseline {path} is not text (not UTF-8); is it a thermbench baseline?'
+        raise InputError(msg) from None
+    except json.JSONDecodeError as err:
+        msg = f'baseline {path} is not JSON ({err})'
+        raise InputError(msg) from None
+    if not isinstance(stored, dict) or not isinstance(stored.get('pipelines'), dict):
+        msg = f'baseline {path} has no "pipelines" table; is it a thermbench baseline?'
+        raise InputError(msg)
+    pipelines: dict[str, Any] = stored['pipelines']
+    for name, entry in pipelines.items():
+        metrics = entry.get('metrics') if isinstance(entry, dict) else None
+        if not isinstance(metrics, dict):
+            msg = (
+                f'baseline {path}: pipelines.{name} must be an object with "metrics": '
+                f'{{"NAME": number, ...}}, got {json.dumps(entry)[:60]}; {fix}'
+            )
+            raise InputError(msg)
+        if name in rerecorded:
+            continue
+        for metric, value in metrics.items():
+            if not (_is_number(value) and math.isfinite(value)):
+                msg = (
+                    f'baseline {path}: {name} {metric} is {json.dumps(value)[:40]}, not a '
+                    f'number; {fix}'
+                )
+                raise InputError(msg)
+    return pipelines
+
+
+def _check_covers(path: Path, stored: dict[str, Any], rules: dict[str, dict[str, Any]]) -> None:
+    foreign = [n for n in rules if n not in stored]
+    if foreign:
+        msg = (
+            f'baseline {path} holds no results for {", ".join(foreign)} (it has '
+            f'{", ".join(stored) or "none"}); pass --update-baseline to record them'
+        )
+        raise InputError(msg)
+    for name, metrics in rules.items():
+        if missing := [m for m in metrics if m not in stored[name]['metrics']]:
+            msg = (
+                f'baseline {path} has no value for {name} {", ".join(missing)}; pass '
+                '--update-baseline to record it after checking the result'
+            )
+            raise InputError(msg)
+
+
 def regress(
     paths: list[Path],
     *,
@@ -124,65 +235,105 @@ def regress(
 ) -> RegressReport:
     """Run the pipelines and compare them with ``baseline`` (or rewrite it with ``update``).
 
+    Every pipeline, its ``[regress]`` table, the baseline and ``out_root`` are checked
+    before the first pipeline runs.
+
     Raises:
-        InputError: Bad pipelines, a baseline that is not one, or one from other pipelines.
+        InputError: Bad pipelines or rules, a baseline that is not one, one from other
+            pipelines or without a value a rule needs, or an ``out_root`` that overlaps
+            an input.
+        ThermbenchError: ``update`` with a pipeline that failed, a run that failed or a
+            metric that could not be measured (the baseline is left as it was).
 
     """
-    pipes = {pipe.name: pipe for pipe in (load_pipeline(p) for p in expand(paths))}
-    stored: dict[str, Any] = {}
-    if baseline.is_file():
-        try:
-            stored = json.loads(baseline.read_text())
-        except json.JSONDecodeError as err:
-            msg = f'baseline {baseline} is not JSON ({err})'
-            raise InputError(msg) from None
-        if not isinstance(stored.get('pipelines'), dict):
-            msg = f'baseline {baseline} has no "pipelines" table; is it a thermbench baseline?'
-            raise InputError(msg)
-        foreign = [n for n in pipes if n not in stored['pipelines']]
-        if foreign and not update:
-            msg = (
-                f'baseline {baseline} holds no results for {", ".join(foreign)} (it has '
-                f'{", ".join(stored["pipelines"]) or "none"}); pass --update-baseline to '
-                'record them'
-            )
-            raise InputError(msg)
-    elif not update:
+    plans = prepare_all(paths, overrides)
+    rules = {plan.pipe.name: _rules(plan) for plan in plans}
+    if not update and not baseline.exists():
         msg = f'baseline {baseline} does not exist; create it with --update-baseline'
         raise InputError(msg)
+    stored = read_baseline(baseline, rerecorded=frozenset(rules) if update else frozenset())
+    if not update:
+        _check_covers(baseline, stored, rules)
+    for plan in plans:
+        check_out(plan, out_root)
     report = RegressReport()
-    for name, pipe in pipes.items():
-        rules = _rules(pipe)
+    for plan in plans:
+        name = plan.pipe.name
         try:
-            result = run_pipeline(pipe.path, overrides=overrides, out_root=out_root)
+            result = execute(plan, out_root=out_root)
         except ThermbenchError as err:
             report.errors[name] = str(err)
             continue
-        report.metrics[name] = {k: result.metrics.get(k) for k in rules}
-        base = stored.get('pipelines', {}).get(name, {}).get('metrics', {})
-        for metric, rule in rules.items():
+        report.metrics[name] = {k: result.metrics.get(k) for k in rules[name]}
+        base = {} if update else stored[name]['metrics']
+        for metric, rule in rules[name].items():
             report.checks.append(
                 _check(name, metric, result.metrics.get(metric), base.get(metric), rule)
             )
+        if update or 'runs_failed' not in rules[name]:
+            # In an update, the pipeline's own rule decides whether a run may have failed.
+            rule = rules[name].get('runs_failed', FAILED_RUNS_RULE) if update else FAILED_RUNS_RULE
+            runs_failed = result.metrics.get('runs_failed') or 0.0
+            failed = _check(name, 'runs_failed', runs_failed, 0.0, rule)
+            if update and not failed.passed:
+                report.errors[name] = (
+                    f'{runs_failed:.0f} of {plan.slam.runs} ORB-SLAM3 runs failed '
+                    f'({failed.message}); a baseline is measured on runs that succeed; see '
+                    f'{result.out_dir / "runs"}'
+                )
+            elif not update:
+                report.checks.append(failed)
     if update:
-        if report.errors:
-            msg = 'not updating the baseline: ' + '; '.join(
-                f'{n}: {e}' for n, e in report.errors.items()
-            )
-            raise ThermbenchError(msg)
-        pipelines = dict(stored.get('pipelines', {}))
-        for name, metrics in report.metrics.items():
-            pipelines[name] = {'file': str(pipes[name].path), 'metrics': metrics}
-        tmp = baseline.with_name(f'.{baseline.name}.tmp')
-        baseline.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(
-            json.dumps(
-                {'thermbench': __version__, 'pipelines': pipelines}, indent=2, sort_keys=True
-            )
-            + '\n'
-        )
-        tmp.replace(baseline)
+        _write_baseline(baseline, stored, plans, report)
     return report
+
+
+def _recorded(value: float) -> float:
+    """A baseline value: rounded to ``BASELINE_DIGITS`` significant digits."""
+    return float(f'{value:.{BASELINE_DIGITS}g}')
+
+
+def _display(path: Path) -> str:
+    """A pipeline file as the baseline names it: relative to here when below here."""
+    real, here = path.resolve(), Path.cwd().resolve()
+    return str(real.relative_to(here)) if real.is_relative_to(here) else str(real)
+
+
+def _write_baseline(
+    baseline: Path, stored: dict[str, Any], plans: list[Plan], report: RegressReport
+) -> None:
+    problems = [f'{n}: {e}' for n, e in report.errors.items()]
+    for name, metrics in report.metrics.items():
+        problems += [
+            f'{name}: {k} could not be measured'
+            for k, v in metrics.items()
+            if v is None or not math.isfinite(v)
+        ]
+    if problems:
+        msg = 'not updating the baseline: ' + '; '.join(problems)
+        raise ThermbenchError(msg)
+    pipelines = dict(stored)
+    files = {plan.pipe.name: plan.pipe.path for plan in plans}
+    for name, metrics in report.metrics.items():
+        recorded = {k: _recorded(v) for k, v in metrics.items() if v is not None}
+        report.metrics[name] = dict(recorded)
+        pipelines[name] = {'file': _display(files[name]), 'metrics': recorded}
+    text = json.dumps(
+        {'thermbench': __version__, 'pipelines': pipelines},
+        indent=2,
+        sort_keys=True,
+        allow_nan=False,
+    )
+    tmp = baseline.with_name(f'.{baseline.name}.tmp')
+    try:
+        baseline.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text + '\n')
+        tmp.replace(baseline)
+    except OSError as err:
+        with suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        msg = f'cannot write the baseline {baseline}: {err.strerror or err}'
+        raise InputError(msg) from None
 
 
 def junit_xml(report: RegressReport) -> str:

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from thermbench.errors import InputError
 from thermbench.regress import junit_xml, regress, summary_markdown
 
 
@@ -19,7 +20,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         '--update-baseline',
         action='store_true',
-        help='record the results as the new baseline (after a deliberate change)',
+        help='record the results as the new baseline (after a deliberate change), each '
+        'to 4 significant digits; refused when a run failed or a metric was not measured',
     )
     p.add_argument('--junit', type=Path, metavar='FILE', help='write JUnit XML')
     p.add_argument('--summary', type=Path, metavar='FILE', help='write a Markdown summary')
@@ -44,17 +46,23 @@ def run(args: argparse.Namespace) -> int:
         out_root=args.out,
         update=args.update_baseline,
     )
-    for c in report.checks:
-        if args.update_baseline:
-            print(f'RECORD {c.pipeline:24s} {c.metric} {c.value}')
-        else:
+    if args.update_baseline:
+        for name, metrics in report.metrics.items():
+            for metric, value in metrics.items():
+                print(f'RECORD {name:24s} {metric} {value}')
+    else:
+        for c in report.checks:
             print(f'{"PASS" if c.passed else "FAIL"}  {c.pipeline:24s} {c.message}')
     for name, error in report.errors.items():
         print(f'ERROR {name:24s} {error}')
     for path, text in ((args.junit, junit_xml(report)), (args.summary, summary_markdown(report))):
         if path is not None:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text)
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(text)
+            except OSError as err:
+                msg = f'cannot write {path}: {err.strerror or err}'
+                raise InputError(msg) from None
     if args.update_baseline:
         print(f'baseline written: {args.baseline}')
         return 0
