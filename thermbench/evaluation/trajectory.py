@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import csv
 import json
-import logging
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -70,8 +69,6 @@ __all__ = [
     'session_state',
     'summarise',
 ]
-
-log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     import numpy.typing as npt
