@@ -120,14 +120,15 @@ def _resolve_flags(args: argparse.Namespace) -> None:
     args.fmt = args.fmt or 'png'
     args.gt_format = args.gt_format or shared or 'auto'
     args.est_format = args.est_format or shared or 'auto'
+    for flag in ('--stamp-scale', '--gt-stamp-scale', '--est-stamp-scale'):
+        value = getattr(args, flag[2:].replace('-', '_'))
+        if value is not None and not (np.isfinite(value) and value > 0):
+            msg = f'{flag} must be positive, got {value}'
+            raise InputError(msg)
     if args.gt_stamp_scale is None:
         args.gt_stamp_scale = args.stamp_scale
     if args.est_stamp_scale is None:
         args.est_stamp_scale = args.stamp_scale
-    for flag, value in (('--stamp-scale', args.gt_stamp_scale), ('', args.est_stamp_scale)):
-        if value is not None and not (np.isfinite(value) and value > 0):
-            msg = f'{flag or "--est-stamp-scale"} must be positive, got {value}'
-            raise InputError(msg)
 
 
 def run(args: argparse.Namespace) -> int:
