@@ -801,7 +801,7 @@ def run_suite(
         )
         raise InputError(msg)
     out = out_root / suite.name
-    check_output_apart(out, [path], what='--out')
+    check_output_apart(out, [path, *(f for plan in plans for f in plan.inputs)], what='--out')
     for plan in plans:
         check_out(plan, out_root)
     members: list[PipelineResult] = []
