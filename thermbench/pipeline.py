@@ -423,7 +423,11 @@ def prepare(path: Path, overrides: list[str] | None = None) -> Plan:
     metrics = {f'{n}_{s}' for n in ATE_NUMBERS for s in ('median', 'max')} | {'runs_failed'}
     if convert.depth == MODEL:
         metrics |= set(DEPTH_METRICS)
-    read = [Path(v) for t, k in _PATH_KEYS if (v := pipe.tables.get(t, {}).get(k)) is not None]
+    read = sorted(
+        Path(v)
+        for t, k in _PATH_KEYS - {('input', 'bag')}
+        if (v := pipe.tables.get(t, {}).get(k)) is not None
+    )
     return Plan(
         pipe=pipe,
         bag=bag,
@@ -432,7 +436,7 @@ def prepare(path: Path, overrides: list[str] | None = None) -> Plan:
         slam=slam,
         evaluate=evaluate,
         metrics=frozenset(metrics),
-        inputs=(pipe.path, *read),
+        inputs=(*([bag] if bag else []), pipe.path, *read),
     )
 
 
