@@ -271,8 +271,8 @@ def test_ate_onto_a_full_disk_is_one_line_and_exit_2(
     err = done.stderr.strip().splitlines()
     assert len(err) == 1 and 'Traceback' not in done.stderr
     assert 'No space left on device' in err[0] and 'free space' in err[0]
-    left = sorted(p.name for p in full_disk.rglob('*') if p.is_file())
-    assert left == ['filler']  # no temporary file, no half-written output
+    left = sorted(p.name for p in full_disk.rglob('*'))
+    assert left == ['filler']  # no temporary file, no half-written output, no empty folder
 
 
 def test_a_sequence_folder_with_only_unfinished_sessions_says_so(

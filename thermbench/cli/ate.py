@@ -157,10 +157,14 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from thermbench.evaluation.plots import write_figures
 
+        made = not args.plot.exists()
         try:
             written = write_figures(args.plot, gt, rows, fmt=args.fmt)
         except OSError as err:
             # A full disk: a read-only or missing place was refused before the work.
+            if made:
+                with suppress(OSError):
+                    args.plot.rmdir()  # only if nothing is in it
             why = err.strerror or err
             msg = f'{args.plot}: cannot write figures ({why}); free space or choose another --plot'
             raise InputError(msg) from None
