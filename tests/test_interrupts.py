@@ -279,3 +279,35 @@ def test_sigterm_during_convert_leaves_no_output_and_a_rerun_works(
     assert rerun.returncode == 0, rerun.stderr
     assert (out / 'associations.txt').is_file()
     assert not partial.exists()
+
+
+def test_sigterm_in_the_slam_stage_of_thermbench_run_ends_orbslam3(tmp_path: Path) -> None:
+    """``thermbench run`` (and ``regress``, through the same stage) calls run-slam."""
+    pipeline = tmp_path / 'tiny.toml'
+    pipeline.write_text(
+        f'[pipeline]\nname = "tiny"\ndescription = "tiny"\n\n[input]\nbag = "{EXAMPLE}/'
+        'bright_line.bag"\n\n[slam]\nruns = 2\njobs = 2\n'
+    )
+    out = tmp_path / 'out'
+    argv = ['run', str(pipeline), '--out', str(out)]
+    proc = _start(argv, tmp_path)
+    sessions = out / 'tiny' / 'runs' / 'sequence'
+    _wait_for(
+        'ORB-SLAM3 tracking', lambda: any(sessions.glob('*.partial/run_0*/tracking.csv')), proc
+    )
+    proc.send_signal(signal.SIGTERM)
+    returncode, err = _ended(proc)
+    assert returncode == 143, err
+    assert err.strip() == 'thermbench run: interrupted (SIGTERM)'
+    assert _gone(lambda: _naming(str(sessions))) == []
+    assert [p.suffix for p in sessions.iterdir()] == ['.failed']
+    rerun = subprocess.run(
+        [sys.executable, '-m', 'thermbench', *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
+    )
+    assert rerun.returncode == 0, rerun.stderr
+    assert (sessions / 'latest' / 'run_02' / 'CameraTrajectory.txt').is_file()
