@@ -10,6 +10,7 @@ import json
 import signal
 import stat
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -19,6 +20,7 @@ import pytest
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.slam.backend import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY, LOG, SlamJob
 from thermbench.slam.binary import ENV_BIN, BinaryBackend, resolve_executable
+from thermbench.slam.process import Cancelled, Children
 
 POSE = '1.000000 0.1 0.2 0.3 0.0 0.0 0.0 1.0\n'
 
@@ -235,3 +237,39 @@ def test_a_sequence_without_associations_is_refused(tmp_path: Path, job: SlamJob
     (tmp_path / 'seq' / 'associations.txt').unlink()
     with pytest.raises(InputError, match=r'rgbd frame list .*associations.txt does not exist'):
         BinaryBackend(stand_in(tmp_path, WRITES_BOTH)).run(job)
+
+
+def test_cancel_ends_a_running_group_from_another_thread_and_refuses_new_starts(
+    tmp_path: Path, job: SlamJob
+) -> None:
+    """What run-slam's main thread does on Ctrl-C while a worker waits for ORB-SLAM3."""
+    children = Children()
+    running = replace(job, children=children, timeout_s=None)
+    caught: list[BaseException] = []
+
+    def worker() -> None:
+        try:
+            BinaryBackend(stand_in(tmp_path, SLEEPS)).run(running)
+        except BaseException as err:  # handed to the test thread
+            caught.append(err)
+
+    thread = threading.Thread(target=worker)
+    thread.start()
+    pid_file = job.run_dir / 'child.pid'
+    deadline = time.monotonic() + 30
+    while not pid_file.is_file() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    children.cancel()
+    thread.join(timeout=30)
+    assert not thread.is_alive()
+    assert len(caught) == 1 and isinstance(caught[0], Cancelled)
+    grandchild = int(pid_file.read_text())
+    deadline = time.monotonic() + 5
+    while _alive(grandchild) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(grandchild)
+    again = tmp_path / 'again'
+    again.mkdir()
+    with pytest.raises(Cancelled):
+        BinaryBackend(stand_in(tmp_path, WRITES_BOTH)).run(replace(running, run_dir=again))
+    assert not (again / 'called.json').exists()  # never started
