@@ -16,7 +16,10 @@ def register(sub: Any) -> None:
         help='run ORB-SLAM3 (embedded wheel or your own binary) on a TUM sequence',
         description='Run ORB-SLAM3 on a sequence written by `thermbench convert bag`, in '
         'runs/<sequence>/<timestamp>/ (with a `latest` link): trajectories, per-frame '
-        'tracking, the settings used, the log, and counts per run and across runs.',
+        'tracking, the settings used, the log, and counts per run and across runs. Every '
+        'listed frame is checked (PNG header, size) before ORB-SLAM3 starts; a run counts '
+        'only if its trajectory parses. Ctrl-C or SIGTERM ends every ORB-SLAM3 process at '
+        'once (exit 130 / 143) and sets the session aside as <timestamp>.failed.',
     )
     p.add_argument('sequence', metavar='SEQUENCE', type=Path)
     p.add_argument(
@@ -72,7 +75,7 @@ def register(sub: Any) -> None:
         type=float,
         default=600.0,
         metavar='S',
-        help='give up on a run after S seconds (default 600)',
+        help='give up on a run after S seconds, more than 0 (default 600; inf: never)',
     )
     p.set_defaults(run=run)
 
