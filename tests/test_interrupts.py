@@ -225,13 +225,13 @@ def test_sigkill_of_thermbench_takes_the_binary_along(sequence: Path, tmp_path: 
         lambda: any((out / sequence.name).glob('*.partial/run_01/helper.pid')),
         proc,
     )
+    helper = int(next((out / sequence.name).glob('*.partial/run_01/helper.pid')).read_text())
     proc.kill()
     proc.wait()
-    # The executable itself (its argv names the session); a helper it started without
-    # asking for the same is beyond reach after SIGKILL (see thermbench.slam.process).
+    # The executable and the helper it started (as xvfb-run starts an X server) both end:
+    # the guard that leads their group gets SIGTERM from the kernel and ends the group.
     assert _gone(lambda: _naming(str(out / sequence.name))) == []
-    helper = int(next((out / sequence.name).glob('*.partial/run_01/helper.pid')).read_text())
-    assert helper  # left to _no_strays
+    assert _gone(lambda: [helper] if _alive(helper) else []) == []
 
 
 @pytest.fixture(scope='module')

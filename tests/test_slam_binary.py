@@ -273,3 +273,12 @@ def test_cancel_ends_a_running_group_from_another_thread_and_refuses_new_starts(
     with pytest.raises(Cancelled):
         BinaryBackend(stand_in(tmp_path, WRITES_BOTH)).run(replace(running, run_dir=again))
     assert not (again / 'called.json').exists()  # never started
+
+
+def test_a_script_whose_interpreter_is_missing_cannot_start(tmp_path: Path, job: SlamJob) -> None:
+    exe = tmp_path / 'bin' / 'rgbd_tum'
+    exe.parent.mkdir()
+    exe.write_text('#!/nonexistent/python\n')
+    exe.chmod(exe.stat().st_mode | stat.S_IXUSR)
+    with pytest.raises(InputError, match=r'cannot start .*rgbd_tum: No such file or directory'):
+        BinaryBackend(exe).run(job)

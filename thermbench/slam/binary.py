@@ -9,8 +9,10 @@ backend runs one of its TUM examples as a child process::
 in the run directory, because the examples write ``CameraTrajectory.txt`` and
 ``KeyFrameTrajectory.txt`` into their working directory. Their stdout and stderr go to
 ``orbslam3.log`` there at the file-descriptor level (ORB-SLAM3 prints from C++ and from its
-threads), the child gets its own process group so that a timeout kills everything it
-started, and the outcome is judged from what is on disk as much as from the exit status:
+threads), the child runs under a guard that leads its own process group
+(``thermbench.slam._guard``) so that a timeout, Ctrl-C or the death of thermbench ends
+everything it started, and the outcome is judged from what is on disk as much as from the
+exit status:
 
 - a non-zero exit or a signal *after* a non-empty ``CameraTrajectory.txt`` was written is
   a success with a warning: upstream ORB-SLAM3 often crashes in its destructors at
@@ -46,11 +48,14 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.slam._guard import CANNOT_START, CANNOT_START_LINE
 from thermbench.slam.backend import (
     CAMERA_TRAJECTORY,
     KEYFRAME_TRAJECTORY,
@@ -143,6 +148,16 @@ def _check_inputs(job: SlamJob) -> list[Path]:
     return [*args, listing] if job.mode == 'rgbd' else args
 
 
+def _cannot_start(log: Path) -> str | None:
+    """Why the guard could not start the executable, from its line in the log."""
+    try:
+        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
+    except OSError:
+        return None
+    found = next((line for line in lines if line.startswith(CANNOT_START_LINE)), None)
+    return found.split(': ', 1)[-1] if found else None
+
+
 class BinaryBackend:
     """Runs a user-built ORB-SLAM3 TUM example (``rgbd_tum`` or ``mono_tum``).
 
@@ -193,11 +208,14 @@ class BinaryBackend:
             out.write(f'{LOG_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
             out.flush()
             children = job.children or Children()
-            try:
-                proc = children.spawn(argv, out=out, cwd=job.run_dir)
-            except OSError as err:  # e.g. a script whose interpreter does not exist
-                msg = f'cannot start {exe}: {err.strerror or err}; {_HOW_TO_FIX}'
-                raise InputError(msg) from None
+            # Under the guard: whatever the executable starts (an X server under xvfb-run)
+            # ends with it, even when thermbench is killed.
+            proc = children.spawn(
+                [sys.executable, '-m', 'thermbench.slam._guard', *argv],
+                out=out,
+                cwd=job.run_dir,
+                death_signal=signal.SIGTERM,
+            )
             try:
                 returncode = children.wait(proc, job.timeout_s)
             except subprocess.TimeoutExpired:
@@ -207,6 +225,10 @@ class BinaryBackend:
                 )
                 raise ThermbenchError(msg) from None
         wall_s = time.perf_counter() - started
+        if returncode == CANNOT_START and (why := _cannot_start(log)):
+            # e.g. a script whose interpreter does not exist
+            msg = f'cannot start {exe}: {why}; {_HOW_TO_FIX}'
+            raise InputError(msg)
         return self._judge(job, exe, returncode, wall_s)
 
     @staticmethod

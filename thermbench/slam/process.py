@@ -4,11 +4,13 @@ Shared by the backends (``embedded`` runs a Python child around the wheel, ``bin
 user's executable); what a run means is theirs to judge.
 
 Every child is started through a ``Children`` registry, in its own process group, and
-dies with its parent: on Linux the kernel sends it SIGKILL when the thread that started
-it ends (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of thermbench leaves no ORB-SLAM3
-writing into a session nobody will finish. Runs wait in worker threads, where Python never
-raises ``KeyboardInterrupt``; the main thread ends them with ``Children.cancel``, which
-also refuses every start after it.
+dies with its parent: on Linux the kernel signals it when the thread that started it
+ends (``prctl(PR_SET_PDEATHSIG)``), so a ``kill -9`` of thermbench leaves no ORB-SLAM3
+writing into a session nobody will finish. That reaches the child only, not what it
+starts; a user's executable therefore runs under ``thermbench.slam._guard``, which ends
+its group. Runs wait in worker threads, where Python never raises ``KeyboardInterrupt``;
+the main thread ends them with ``Children.cancel``, which also refuses every start after
+it.
 """
 
 from __future__ import annotations
@@ -125,10 +127,10 @@ def _load_prctl() -> ctypes._CFuncPtr | None:  # type: ignore[name-defined]
 _PRCTL = _load_prctl()
 
 
-def _die_with_parent(parent: int) -> None:
-    """In the forked child, before exec: ask for SIGKILL when the parent thread ends."""
+def _die_with_parent(parent: int, sig: int) -> None:
+    """In the forked child, before exec: ask for ``sig`` when the parent thread ends."""
     if _PRCTL is not None:
-        _PRCTL(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        _PRCTL(_PR_SET_PDEATHSIG, sig, 0, 0, 0)
     if os.getppid() != parent:  # the parent died before the request took hold
         os._exit(1)
 
@@ -156,8 +158,12 @@ class Children:
         out: IO[bytes],
         cwd: Path | None = None,
         env: Mapping[str, str] | None = None,
+        death_signal: int = signal.SIGKILL,
     ) -> subprocess.Popen[bytes]:
         """Start ``argv`` in its own process group, stdout and stderr to ``out``.
+
+        ``death_signal`` is what the child gets when this thread ends: SIGKILL, or SIGTERM
+        for a leader that ends its group itself (``thermbench.slam._guard``).
 
         Raises:
             Cancelled: ``cancel`` was called; nothing was started.
@@ -176,7 +182,7 @@ class Children:
                 stderr=subprocess.STDOUT,
                 env=env,
                 start_new_session=True,  # its own process group, to end as a whole
-                preexec_fn=lambda: _die_with_parent(parent),  # noqa: PLW1509 (async-signal-safe: one syscall)
+                preexec_fn=lambda: _die_with_parent(parent, death_signal),  # noqa: PLW1509 (async-signal-safe: one syscall)
             )
             self._live.add(proc)
         return proc
