@@ -549,6 +549,8 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
         report.tracking = tally_tracking(run_dir)
     except OSError as err:
         raise _write_error(run_dir / 'tracking.csv', err) from None
+    except (ValueError, KeyError, TypeError):  # a child that died mid-line
+        report.warnings.append(f'{run_dir.name}/tracking.csv is cut short; no per-frame counts')
     vocab = session.vocabulary
     _write(
         run_dir / 'run.json',
