@@ -41,7 +41,14 @@ def main(argv: list[str]) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)  # the guard is in the group too
         os.killpg(0, signal.SIGTERM)
         deadline = time.monotonic() + GRACE_S
-        while child and child[0].poll() is None and time.monotonic() < deadline:
+        while child and time.monotonic() < deadline:
+            # waitpid, not poll(): the interrupted wait() holds Popen's lock, so poll()
+            # would say "running" until the deadline.
+            try:
+                if os.waitpid(child[0].pid, os.WNOHANG)[0]:
+                    break
+            except ChildProcessError:
+                break
             time.sleep(0.02)
         os.killpg(0, signal.SIGKILL)
 

@@ -199,8 +199,10 @@ class Children:
             code = proc.wait(timeout=timeout_s)
         finally:
             # Nothing it started (an X server, a helper) outlives the run; after a timeout
-            # or an exception this is where the group is stopped.
-            end_group(proc)
+            # or an exception this is where the group is stopped. After a cancel, that is
+            # ``cancel``'s to do, once for every group.
+            if not self.cancelled.is_set():
+                end_group(proc)
             proc.wait()
             with self._lock:
                 self._live.discard(proc)
