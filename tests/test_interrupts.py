@@ -8,6 +8,7 @@ looks in ``/proc`` for any process still naming the test's folder.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import stat
@@ -152,6 +153,7 @@ def test_an_interrupted_embedded_run_ends_its_orbslam3_children_and_a_rerun_work
     (failed,) = session.iterdir()
     assert failed.name.endswith('.failed')
     assert not list(failed.glob('run_*/CameraTrajectory.txt'))
+    assert json.loads((failed / 'session.json').read_text())['runs'] == 2  # for ate's k of n
     rerun = subprocess.run(
         [sys.executable, '-m', 'thermbench', *argv[:4]],
         cwd=tmp_path,

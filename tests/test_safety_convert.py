@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 import onnx_fixtures as fx
 import pytest
+from disks import FILLER, fill, tmpfs
 
 from thermbench.cli.main import main
 from thermbench.convert import ConvertOptions, convert_bag
@@ -460,34 +460,8 @@ def test_the_same_bag_with_good_values_converts(tmp_path: Path) -> None:
 
 @pytest.fixture
 def small_disk(tmp_path: Path) -> Any:
-    """A 5 MB tmpfs (needs root); the test is skipped where it cannot be mounted."""
-    mount = tmp_path / 'disk'
-    mount.mkdir()
-    done = subprocess.run(
-        ['mount', '-t', 'tmpfs', '-o', 'size=5m', 'tmpfs', str(mount)],
-        capture_output=True,
-        check=False,
-    )
-    if done.returncode:
-        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.decode().strip()}')
-    try:
-        yield mount
-    finally:
-        subprocess.run(['umount', str(mount)], check=True)
-
-
-def _fill(disk: Path, *, leave: int = 0) -> None:
-    """Fill ``disk`` up to ``leave`` bytes of free space."""
-    with (disk / 'filler').open('ab') as f:
-        try:
-            while True:
-                free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
-                if free <= leave:
-                    break
-                f.write(b'\0' * min(65536, max(free - leave, 4096)))
-                f.flush()
-        except OSError:
-            pass
+    with tmpfs(tmp_path / 'disk') as disk:
+        yield disk
 
 
 def test_a_full_disk_while_writing_the_text_files_is_one_input_error(small_disk: Path) -> None:
@@ -495,20 +469,20 @@ def test_a_full_disk_while_writing_the_text_files_is_one_input_error(small_disk:
     with pytest.raises(InputError) as caught, SequenceWriter(out, workers=0) as seq:
         for i in range(3):
             seq.add(float(i), *_frame(i))
-        _fill(small_disk)
+        fill(small_disk)
     message = str(caught.value)
     assert 'no space left' in message.lower()
     assert str(small_disk / 'seq.partial') in message
-    assert sorted(p.name for p in small_disk.iterdir()) == ['filler']
+    assert sorted(p.name for p in small_disk.iterdir()) == [FILLER]
 
 
 def test_convert_onto_a_full_disk_is_one_line_and_leaves_nothing(
     small_bags: dict[str, Path], small_disk: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _fill(small_disk, leave=200_000)  # the sequence needs about 700 KB
+    fill(small_disk, leave=200_000)  # the sequence needs about 700 KB
     argv = ['convert', 'bag', str(small_bags['mcap']), str(small_disk / 'seq')]
     _fails(capsys, argv, 'no space left')
-    assert sorted(p.name for p in small_disk.iterdir()) == ['filler']
+    assert sorted(p.name for p in small_disk.iterdir()) == [FILLER]
 
 
 # -- 5. bad data is never accepted silently ----------------------------------------------

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 import pytest
+from disks import FILLER, fill, tmpfs
 
 from thermbench.cli import main as cli
 
@@ -154,23 +155,14 @@ def test_depth_eval_of_a_sequence_with_depth_gt_scores_it(
 def read_only(tmp_path: Path) -> Iterator[Path]:
     """A folder nothing can be written into: a read-only tmpfs as root, mode 555 otherwise."""
     folder = tmp_path / 'ro'
-    folder.mkdir()
-    if os.geteuid() != 0:
-        folder.chmod(0o555)
-        yield folder
-        folder.chmod(0o755)
+    if os.geteuid() == 0:
+        with tmpfs(folder, size='1m', read_only=True):
+            yield folder
         return
-    done = subprocess.run(
-        ['mount', '-t', 'tmpfs', '-o', 'size=1m,ro', 'tmpfs', str(folder)],
-        capture_output=True,
-        check=False,
-    )
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a read-only tmpfs here: {done.stderr.decode().strip()}')
-    try:
-        yield folder
-    finally:
-        subprocess.run(['umount', str(folder)], check=False)
+    folder.mkdir()
+    folder.chmod(0o555)
+    yield folder
+    folder.chmod(0o755)
 
 
 @pytest.mark.parametrize('flag', ['--json', '--csv', '--plot'])
@@ -230,29 +222,9 @@ def test_an_output_under_a_file_is_refused(
 @pytest.fixture
 def full_disk(tmp_path: Path) -> Iterator[Path]:
     """A folder on a tiny tmpfs filled to the last byte (root only; skipped otherwise)."""
-    folder = tmp_path / 'full'
-    folder.mkdir()
-    if os.geteuid() != 0:
-        pytest.skip('mounting a tmpfs needs root')
-    done = subprocess.run(
-        ['mount', '-t', 'tmpfs', '-o', 'size=256k', 'tmpfs', str(folder)],
-        capture_output=True,
-        check=False,
-    )
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.decode().strip()}')
-    try:
-        fd = os.open(folder / 'filler', os.O_WRONLY | os.O_CREAT)
-        try:
-            while os.write(fd, b'\0' * 4096):
-                pass
-        except OSError:
-            pass  # full
-        finally:
-            os.close(fd)
+    with tmpfs(tmp_path / 'full', size='256k') as folder:
+        fill(folder)
         yield folder
-    finally:
-        subprocess.run(['umount', str(folder)], check=False)
 
 
 @pytest.mark.parametrize('flag', ['--json', '--csv', '--plot'])
@@ -272,7 +244,7 @@ def test_ate_onto_a_full_disk_is_one_line_and_exit_2(
     assert len(err) == 1 and 'Traceback' not in done.stderr
     assert 'No space left on device' in err[0] and 'free space' in err[0]
     left = sorted(p.name for p in full_disk.rglob('*'))
-    assert left == ['filler']  # no temporary file, no half-written output, no empty folder
+    assert left == [FILLER]  # no temporary file, no half-written output, no empty folder
 
 
 def test_a_sequence_folder_with_only_unfinished_sessions_says_so(
@@ -283,3 +255,16 @@ def test_a_sequence_folder_with_only_unfinished_sessions_says_so(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert 'only unfinished sessions here: 20260101-000000.partial; see --allow-partial' in err[0]
+
+
+def test_an_interrupted_session_counts_the_runs_it_planned(
+    tmp_path: Path, gt_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Interrupted during its third of five runs: no summary.json, three run directories,
+    # and run-slam's session.json says five were asked for.
+    session = _session(tmp_path, 'failed', finished=2, runs=3)
+    (session / 'session.json').write_text(json.dumps({'runs': 5}))
+    assert cli.main(['ate', str(gt_file), str(session)]) == 2
+    assert '2 of 5 runs finished' in capsys.readouterr().err
+    assert cli.main(['ate', str(gt_file), str(session), '--allow-partial']) == 0
+    assert 'median (2 of 5 runs)' in capsys.readouterr().out

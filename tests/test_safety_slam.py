@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 import cv2
 import numpy as np
 import pytest
+from disks import FILLER, fill, remount_read_only, tmpfs
 
 from thermbench.cli.main import main
 from thermbench.convert import convert_bag
@@ -248,76 +249,48 @@ def test_an_out_that_puts_the_session_inside_the_sequence_is_refused(
 
 
 @pytest.fixture
-def tmpfs(tmp_path: Path) -> Iterator[Path]:
-    """A 5 MiB tmpfs (root only: skipped elsewhere), unmounted afterwards."""
-    mount = tmp_path / 'disk'
-    mount.mkdir()
-    done = subprocess.run(
-        ['mount', '-t', 'tmpfs', '-o', 'size=5m', 'tmpfs', str(mount)],
-        capture_output=True,
-        check=False,
-    )
-    if done.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here: {done.stderr.decode().strip()}')
-    try:
-        yield mount
-    finally:
-        subprocess.run(['umount', '-l', str(mount)], check=False)
-
-
-def _fill(disk: Path, *, leave: int = 0) -> None:
-    """Fill ``disk`` up to ``leave`` bytes free (0: until writing fails)."""
-    fd = os.open(disk / 'fill', os.O_WRONLY | os.O_CREAT)
-    try:
-        os.write(fd, bytes(max(shutil.disk_usage(disk).free - leave, 0)))
-        while not leave:
-            os.write(fd, bytes(4096))
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _read_only(disk: Path) -> None:
-    done = subprocess.run(
-        ['mount', '-o', 'remount,ro', str(disk)], capture_output=True, check=False
-    )
-    if done.returncode != 0:
-        pytest.skip(f'cannot remount read-only: {done.stderr.decode().strip()}')
+def small_disk(tmp_path: Path) -> Iterator[Path]:
+    with tmpfs(tmp_path / 'disk') as disk:
+        yield disk
 
 
 def test_a_full_disk_is_one_line_and_leaves_nothing(
-    sequence: Path, tmpfs: Path, capsys: pytest.CaptureFixture[str]
+    sequence: Path, small_disk: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _fill(tmpfs)
+    fill(small_disk)
     _refused(
         capsys,
-        ['run-slam', str(sequence), '--out', str(tmpfs / 'runs')],
+        ['run-slam', str(sequence), '--out', str(small_disk / 'runs')],
         'No space left on device',
     )
-    assert [p.name for p in tmpfs.iterdir()] == ['fill']
+    assert [p.name for p in small_disk.iterdir()] == [FILLER]
 
 
 def test_a_disk_that_fills_while_orbslam3_writes_is_one_line_and_leaves_nothing(
-    sequence: Path, tmpfs: Path, capsys: pytest.CaptureFixture[str]
+    sequence: Path, small_disk: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _fill(tmpfs, leave=24 * 1024)  # room for the settings, not for the results
-    _refused(capsys, ['run-slam', str(sequence), '--out', str(tmpfs / 'runs')], 'space')
-    assert [p.name for p in tmpfs.iterdir()] == ['fill']
+    fill(small_disk, leave=24 * 1024)  # room for the settings, not for the results
+    _refused(capsys, ['run-slam', str(sequence), '--out', str(small_disk / 'runs')], 'space')
+    assert [p.name for p in small_disk.iterdir()] == [FILLER]
 
 
 def test_a_read_only_out_is_one_line(
-    sequence: Path, tmpfs: Path, capsys: pytest.CaptureFixture[str]
+    sequence: Path, small_disk: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    _read_only(tmpfs)
+    remount_read_only(small_disk)
     _refused(
-        capsys, ['run-slam', str(sequence), '--out', str(tmpfs / 'runs')], 'Read-only file system'
+        capsys,
+        ['run-slam', str(sequence), '--out', str(small_disk / 'runs')],
+        'Read-only file system',
     )
 
 
 def test_a_read_only_working_directory_for_the_default_runs_folder_is_one_line(
-    sequence: Path, tmpfs: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    sequence: Path,
+    small_disk: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    _read_only(tmpfs)
-    monkeypatch.chdir(tmpfs)
+    remount_read_only(small_disk)
+    monkeypatch.chdir(small_disk)
     _refused(capsys, ['run-slam', str(sequence)], 'Read-only file system')

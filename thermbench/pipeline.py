@@ -41,6 +41,7 @@ from thermbench.evaluation.depth import depth_metrics, load_pair
 from thermbench.evaluation.plots import write_figures
 from thermbench.evaluation.trajectory import (
     ALIGNMENTS,
+    MAX_DT_S,
     AteResult,
     DeltaUnit,
     SessionAte,
@@ -560,7 +561,7 @@ def _check_evaluate(pipe: Pipeline) -> EvaluateStage:
     ev = pipe.table('evaluate')
     stage = EvaluateStage(
         align=str(ev.get('align', 'se3')),
-        max_dt=float(ev.get('max_dt', 0.02)),
+        max_dt=float(ev.get('max_dt', MAX_DT_S)),
         delta=float(ev.get('delta', 1.0)),
         delta_unit=str(ev.get('delta_unit', 'm')),
     )

@@ -23,6 +23,7 @@ from __future__ import annotations
 import csv
 import json
 import re
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -304,7 +305,15 @@ def session_state(path: Path) -> tuple[SessionState, Path]:
 
 
 def runs_listed(session: Path) -> int:
-    """How many runs a session was to hold: ``summary.json``'s list, else its run directories."""
+    """How many runs a session was to hold.
+
+    ``session.json``'s plan (run-slam writes it before the first run), else
+    ``summary.json``'s list, else the run directories.
+    """
+    with suppress(OSError, ValueError, KeyError, TypeError):
+        planned = json.loads((Path(session) / 'session.json').read_text(encoding='utf-8'))['runs']
+        if isinstance(planned, int) and planned > 0:
+            return max(planned, len(run_directories(session)))
     try:
         listed = json.loads((Path(session) / 'summary.json').read_text(encoding='utf-8'))['runs']
         if isinstance(listed, list):

@@ -22,6 +22,8 @@ CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
 KEYFRAME_TRAJECTORY = 'KeyFrameTrajectory.txt'
 TRACKING_CSV = 'tracking.csv'
 LOG = 'orbslam3.log'
+#: A session's plan (sequence, backend, mode, runs), written before its first run.
+SESSION_JSON = 'session.json'
 
 
 @dataclass(frozen=True)

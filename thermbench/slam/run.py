@@ -5,6 +5,7 @@ so one run proves little) and leaves, KISS-ICP style::
 
     OUT/<sequence>/<timestamp>/          the session (``OUT/<sequence>/latest`` points here)
         settings.yaml                    the settings used (overrides applied)
+        session.json                     what was asked for (written first: runs planned)
         summary.json                     every run's counts and their spread
         run_01/ ...                      one directory per run: CameraTrajectory.txt,
                                          KeyFrameTrajectory.txt, tracking.csv, orbslam3.log,
@@ -50,6 +51,7 @@ from thermbench.io.paths import check_output_apart
 from thermbench.io.tum import read_trajectory
 from thermbench.slam.backend import (
     KEYFRAME_TRAJECTORY,
+    SESSION_JSON,
     Backend,
     Mode,
     SlamJob,
@@ -341,6 +343,10 @@ def run_slam(
     try:
         settings_path = partial / 'settings.yaml'
         _write(settings_path, text)
+        # What was asked for, before any run starts: an interrupted session has no
+        # summary, and `ate --allow-partial` still says how many runs of how many it has.
+        plan = {'sequence': str(sequence), 'backend': impl.name, 'mode': mode, 'runs': runs}
+        _write(partial / SESSION_JSON, json.dumps(plan, indent=2))
         context = _Session(
             sequence=sequence,
             partial=partial,
