@@ -29,7 +29,7 @@ def register(sub: Any) -> None:
     info = kinds.add_parser(
         'info',
         help="a model's contract: inputs, outputs, state, metadata, parameters, problems",
-        description='Print the contract a model exposes (DESIGN.md 4.3) and what is wrong '
+        description='Print the contract a model exposes (docs/model-contract.md) and what is wrong '
         'with it, if anything (exit code 2 then).',
     )
     info.add_argument('model', metavar='FILE|NAME')

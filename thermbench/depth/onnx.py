@@ -1,6 +1,6 @@
 """Recurrent depth (and refinement) models in ONNX: the contract checked, and a runner.
 
-The contract (DESIGN.md 4.3), which ``check_model`` reads off a file and ``DepthModel``
+The contract (docs/model-contract.md), which ``check_model`` reads off a file and ``DepthModel``
 relies on:
 
 - one input ``thermal``, float32 ``[1, 1, H, W]``, normalised as the metadata key

@@ -1,6 +1,6 @@
 """TUM RGB-D sequences and TUM trajectory files.
 
-A sequence (DESIGN.md section 4.2) is what ``convert`` writes and ``run-slam`` reads::
+A sequence (docs/sequence-format.md) is what ``convert`` writes and ``run-slam`` reads::
 
     SEQ/rgb/<t>.png  depth/<t>.png  thermal_raw/<t>.png   <t> = stamp, 6 decimals
     SEQ/depth_gt/<t>.png         sensor depth beside predicted depth/ (for depth-eval)

@@ -2,7 +2,7 @@
 depth camera make of a ray-cast scene.
 
 The thermal model is calibrated to real Boson 320 RAW16 frames (``tests/data/boson_usb``,
-DESIGN.md section 5): a raw level near 21,000 counts, about 50 counts per kelvin, a scene
+docs/simulation.md): a raw level near 21,000 counts, about 50 counts per kelvin, a scene
 spanning a few hundred counts, temporal noise of about 2.6 counts, column stripes of about
 3 counts, and a non-radiometric offset that drifts with the camera's own temperature until
 a flat-field correction (FFC) freezes the stream for a few frames and removes the drift

@@ -17,7 +17,7 @@ Two kinds of method:
   1-99 % stretch of that frame): stateless, and the classic preparation for CLAHE.
 
 ``temporal`` is the default. Non-radiometric cameras drift, then jump at each FFC, and a
-scene's counts are dominated by a few hot or cold objects (DESIGN.md section 5: the room
+scene's counts are dominated by a few hot or cold objects (docs/simulation.md: the room
 spans ~460 counts, the texture ORB needs ~10); a per-frame min-max stretch gives the
 texture a handful of grey levels and makes every grey level jump when a hot object
 enters the view. ``temporal`` instead builds its tone curve from a histogram of counts
@@ -29,7 +29,7 @@ leaves a pure, global, monotonic tone curve). ``benchmarks/refine.py`` measures 
 method on simulated sequences.
 
 The module deliberately does not read bags, detect FFCs or normalise input for the depth
-network (the model names its own normalisation, DESIGN.md 4.3); nor does it denoise
+network (the model names its own normalisation, docs/model-contract.md); nor does it denoise
 fixed-pattern stripes: what the camera's NUC leaves in the frame stays there.
 """
 

@@ -63,7 +63,7 @@ class Sequence:
 def minmax(raw: F32) -> F32:
     """Per-frame min-max normalisation of (..., H, W) raw thermal to [0, 1].
 
-    This is the ``minmax`` input of the ONNX contract (DESIGN.md 4.3).
+    This is the ``minmax`` input of the ONNX contract (docs/model-contract.md).
     """
     lo = raw.min(axis=(-2, -1), keepdims=True)
     hi = raw.max(axis=(-2, -1), keepdims=True)

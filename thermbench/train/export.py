@@ -1,4 +1,4 @@
-"""ONNX export of a trained network, to the contract of DESIGN.md 4.3, and its checks.
+"""ONNX export of a trained network, to the contract of docs/model-contract.md, and its checks.
 
 The exported graph has one input ``thermal`` float32 [1, 1, H, W] (the training size,
 fixed), one ``state_in_<name>`` input and ``state_out_<name>`` output per recurrent state

@@ -17,7 +17,7 @@
 
 The recurrent state is explicit: ``forward(thermal, *states)`` returns
 ``(depth, refined, *new_states)`` (``refined`` only with ``trn``), so that an ONNX export
-has one ``state_in_*``/``state_out_*`` pair per state tensor (DESIGN.md 4.3).
+has one ``state_in_*``/``state_out_*`` pair per state tensor (docs/model-contract.md).
 
 Deliberately not here: pretrained weights (nothing can be downloaded here), torchvision.
 """
