@@ -157,7 +157,7 @@ def bundle(
   min on one CPU core (shared with other jobs).
 - Augmentation: gain and offset drift over the clip, a spatial gradient, white noise, flips.
 
-## Metrics on the recorded sequences (examples/data, through onnxruntime)
+## Metrics on the simulated sequences (examples/data, through onnxruntime)
 
 | sequence | AbsRel | RMSE (m) | a1 | a2 | a3 | temporal (m) |
 |---|---|---|---|---|---|---|
