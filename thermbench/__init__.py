@@ -1,8 +1,28 @@
 """thermbench: thermal and RGB-D robot recordings to SLAM results people can trust.
 
-The package is layered (DESIGN.md section 3): ``io``, ``sync``, ``thermal`` and ``depth`` at
-the bottom, then ``slam``, ``evaluation``, ``sim`` and ``train``, then ``convert``,
-``pipeline`` and ``regress``, with the ``cli`` on top. Lower layers never import higher ones.
+The package is layered (docs/architecture.md). Each row below is a layer, the top row
+highest; a module imports only from its own package and from rows below its own, never
+from a row above nor from a neighbour in its own row. ``tests/test_layers.py`` reads this
+picture and checks every import in the package (module level and inside functions)
+against it:
+
+    __main__
+    cli
+    regress
+    pipeline
+    train
+    convert
+    evaluation
+    slam  sim
+    sync  thermal  depth
+    io
+    geometry  progress
+    errors  __init__
+
+``__init__`` is this module (the version). ``train`` sits above ``convert`` on purpose:
+its ``[data.simulate]`` renders bags with ``sim`` and converts them into training
+sequences, as a user would before training. ``evaluation`` sits above ``slam`` and
+``sim`` so that it may read what ``run-slam`` writes.
 """
 
 from __future__ import annotations

@@ -7,11 +7,14 @@ Deliberately small: no lie-group machinery, only what converting and simulating 
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 from scipy.spatial.transform import Rotation
+
+from thermbench.errors import InputError
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -117,3 +120,25 @@ def look_at(eye: npt.ArrayLike, target: npt.ArrayLike, up: npt.ArrayLike = (0, 0
     t = np.eye(4)
     t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, y, z, eye_v
     return t
+
+
+def parse_resolution(text: str, *, flag: str) -> tuple[int, int]:
+    """An image size ``'640x512'`` as ``(width, height)`` in pixels: ``(640, 512)``.
+
+    One rule for every ``WxH`` a user writes (``simulate --thermal-resolution``,
+    ``model bench --size``, a pipeline's ``[input.simulate] resolution``); ``flag`` names
+    the option in the message.
+
+    Raises:
+        InputError: Not ``WxH`` with both between 32 and 4096.
+
+    """
+    match = re.fullmatch(r'\s*(\d+)\s*[xX]\s*(\d+)\s*', text)
+    if not match:
+        msg = f'{flag} {text!r} is not WIDTHxHEIGHT, e.g. 640x512'
+        raise InputError(msg)
+    width, height = int(match[1]), int(match[2])
+    if not (32 <= width <= 4096 and 32 <= height <= 4096):
+        msg = f'{flag} {text!r}: width and height must be between 32 and 4096 pixels'
+        raise InputError(msg)
+    return width, height

@@ -458,7 +458,7 @@ def _check_input(pipe: Pipeline) -> tuple[Path | None, tuple[SimOptions, str] | 
         if not bag.exists():
             raise _bad(pipe, 'input', f'bag {bag} does not exist')
         return bag, None
-    from thermbench.cli.simulate import parse_resolution  # the same WxH rules as the CLI
+    from thermbench.geometry import parse_resolution  # the same WxH rules as the CLI
 
     scenario = str(sim.get('scenario', 'bright_line'))
     if scenario not in SCENARIOS:

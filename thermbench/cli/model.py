@@ -65,7 +65,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_bench(args: argparse.Namespace) -> int:
     """Time the model and print one table row."""
-    from thermbench.cli.simulate import parse_resolution  # the same WxH rules
+    from thermbench.geometry import parse_resolution  # the same WxH rules everywhere
 
     if args.frames < 1 or args.warmup < 0:
         msg = '--frames must be 1 or more and --warmup 0 or more'

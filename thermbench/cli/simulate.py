@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import re
 import time
 from pathlib import Path
 from typing import Any
@@ -82,26 +81,10 @@ def register(sub: Any) -> None:
     p.set_defaults(run=run)
 
 
-def parse_resolution(text: str, *, flag: str) -> tuple[int, int]:
-    """``'640x512'`` to ``(640, 512)``.
-
-    Raises:
-        InputError: Not ``WxH`` with both between 32 and 4096.
-
-    """
-    match = re.fullmatch(r'\s*(\d+)\s*[xX]\s*(\d+)\s*', text)
-    if not match:
-        msg = f'{flag} {text!r} is not WIDTHxHEIGHT, e.g. 640x512'
-        raise InputError(msg)
-    width, height = int(match[1]), int(match[2])
-    if not (32 <= width <= 4096 and 32 <= height <= 4096):
-        msg = f'{flag} {text!r}: width and height must be between 32 and 4096 pixels'
-        raise InputError(msg)
-    return width, height
-
-
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the bag; print a one-line summary."""
+    from thermbench.geometry import parse_resolution
+
     if args.scenario not in SCENARIOS:
         msg = f'unknown scenario {args.scenario!r}; choose one of {", ".join(SCENARIOS)}'
         raise InputError(msg)

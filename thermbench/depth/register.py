@@ -1,4 +1,4 @@
-"""Sensor depth re-projected into the thermal camera, and depth as TUM PNG values.
+"""Sensor depth re-projected into the thermal camera (the PNG codec: ``io.depthpng``).
 
 The RGB-D camera measures depth in its own image; ORB-SLAM3 needs it in the thermal
 image, pixel for pixel. ``register_depth`` moves every measured point into the thermal
@@ -299,29 +299,3 @@ def register_depth(
     out = np.where(keep_exact, exact, blocks)
     out[np.isinf(out)] = 0.0
     return out.reshape(height, width)
-
-
-def depth_to_png(depth_m: npt.ArrayLike, factor: float = 5000.0) -> npt.NDArray[np.uint16]:
-    """Depth in metres as TUM depth PNG values: ``round(depth * factor)``, 0 for no data.
-
-    Depth that does not fit in 16 bits (beyond ``65535 / factor`` m, 13.1 m at 5000) and
-    ``+inf`` become 0, never a saturated 65535 that would read as a real, wrong surface.
-
-    Raises:
-        ValueError: NaN or negative depth, or a factor that is not positive.
-
-    """
-    if not (np.isfinite(factor) and factor > 0):
-        msg = f'depth factor must be positive, got {factor}'
-        raise ValueError(msg)
-    depth = np.asarray(depth_m, dtype=np.float64)
-    if np.isnan(depth).any():
-        msg = f'depth has {int(np.isnan(depth).sum())} NaN values; use 0 for no data'
-        raise ValueError(msg)
-    if (depth < 0).any():
-        msg = f'depth has negative values (min {float(depth.min()):.3f} m); use 0 for no data'
-        raise ValueError(msg)
-    with np.errstate(over='ignore', invalid='ignore'):
-        scaled = np.rint(depth * factor)
-    scaled[~np.isfinite(scaled) | (scaled > 65535)] = 0
-    return scaled.astype(np.uint16)

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 
 from thermbench.errors import InputError
+from thermbench.io.depthpng import read_depth_png
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -158,15 +158,6 @@ def depth_files(path: Path, *, prefer: tuple[str, ...] = ('depth',)) -> dict[str
     """PNG depth maps by file name: a folder of PNGs, or a sequence's ``depth*/`` folder."""
     folder = depth_folder(path, prefer=prefer)
     return {p.name: p for p in sorted(folder.glob('*.png'))}
-
-
-def read_depth_png(path: Path, factor: float) -> DepthStack:
-    """One 16-bit depth PNG in metres (value / factor; 0 = no data)."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None or img.ndim != 2:
-        msg = f'{path}: not a single-channel depth PNG'
-        raise InputError(msg)
-    return np.asarray(img, dtype=np.float64) / factor
 
 
 def load_pair(

@@ -47,12 +47,12 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from thermbench.depth.register import depth_to_png
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.geometry import matrix_to_pose, pose_matrix
+from thermbench.io.depthpng import depth_to_png
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
+    from collections.abc import Callable, Iterable
     from types import TracebackType
 
     from thermbench.geometry import FloatArray
@@ -166,6 +166,58 @@ class _Lock:
         os.close(fd)
 
 
+class WorkPool:
+    """Calls run on a few threads with a bound on calls in flight; failures reach the caller.
+
+    ``submit`` waits while ``limit`` calls are queued or running, so memory stays flat when
+    the work is slower than what feeds it, and re-raises the first failure of an earlier
+    call that has finished. ``workers=0`` runs each call at once in the caller's thread.
+    End with ``finish`` (wait for all, re-raise the first failure) or ``close`` (wait for
+    the calls running, drop the queued ones: the caller's exception is the one that counts).
+    """
+
+    def __init__(self, workers: int, *, limit: int, name: str) -> None:
+        self._pool = ThreadPoolExecutor(workers, thread_name_prefix=name) if workers > 0 else None
+        self._slots = threading.BoundedSemaphore(max(limit, 1))
+        self._pending: deque[Future[None]] = deque()
+
+    def submit(self, fn: Callable[..., None], *args: Any) -> None:
+        """Run ``fn(*args)`` in the background (at once with no workers)."""
+        if self._pool is None:
+            fn(*args)
+            return
+        self.raise_failures(block=False)
+        self._slots.acquire()
+        try:
+            future = self._pool.submit(fn, *args)
+        except BaseException:
+            self._slots.release()
+            raise
+        future.add_done_callback(lambda _: self._slots.release())
+        self._pending.append(future)
+
+    def raise_failures(self, *, block: bool) -> None:
+        """Re-raise the first failed call; with ``block``, wait for all of them."""
+        while self._pending and (block or self._pending[0].done()):
+            self._pending.popleft().result()
+
+    def finish(self) -> None:
+        """Wait for every call, re-raise the first failure, and stop the threads."""
+        try:
+            self.raise_failures(block=True)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Wait for the calls running, drop the queued ones, and stop the threads."""
+        try:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
+                self._pool = None
+        finally:
+            self._pending.clear()
+
+
 def staging_paths(path: Path) -> tuple[Path, Path, Path]:
     """What ``SequenceWriter`` creates and removes beside ``path``: partial, replaced, lock."""
     path = Path(path)
@@ -232,11 +284,7 @@ class SequenceWriter:
         self.source = source
         self._rgb: dict[str, bool] = {}  # stamp name -> has depth
         self._gt: set[str] = set()  # stamp names with ground-truth depth
-        self._pool: ThreadPoolExecutor | None = None
-        # PNGs in flight at most: enough to keep every worker busy, few enough that memory
-        # stays flat when encoding is slower than producing (add() then waits).
-        self._slots = threading.BoundedSemaphore(max(2 * self.workers, 1))
-        self._pending: deque[Future[None]] = deque()
+        self._pool: WorkPool | None = None
         self._open = False
 
     def __enter__(self) -> Self:
@@ -269,8 +317,9 @@ class SequenceWriter:
         except BaseException:
             self._abort()
             raise
-        if self.workers:
-            self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix='png')
+        # PNGs in flight at most: enough to keep every worker busy, few enough that memory
+        # stays flat when encoding is slower than producing (add() then waits).
+        self._pool = WorkPool(self.workers, limit=2 * self.workers, name='png')
         self._open = True
         return self
 
@@ -323,7 +372,8 @@ class SequenceWriter:
         if not self._open:
             msg = 'SequenceWriter.add() outside its with-block'
             raise RuntimeError(msg)
-        self._raise_failures(block=False)
+        if self._pool is not None:
+            self._pool.raise_failures(block=False)
         name = stamp_name(stamp_s)
         if name in self._rgb:
             msg = (
@@ -406,17 +456,8 @@ class SequenceWriter:
         return path
 
     def _submit(self, path: Path, array: npt.NDArray[Any]) -> None:
-        if self._pool is None:
-            self._encode(path, array)
-            return
-        self._slots.acquire()
-        try:
-            future = self._pool.submit(self._encode, path, array)
-        except BaseException:
-            self._slots.release()
-            raise
-        future.add_done_callback(lambda _: self._slots.release())
-        self._pending.append(future)
+        assert self._pool is not None  # made on entering, like _open
+        self._pool.submit(self._encode, path, array)
 
     @staticmethod
     def _encode(path: Path, array: npt.NDArray[Any]) -> None:
@@ -425,14 +466,9 @@ class SequenceWriter:
         except OSError as err:
             raise _write_error(path, err) from None
 
-    def _raise_failures(self, *, block: bool) -> None:
-        """Re-raise the first failed encoding; with ``block``, wait for all of them."""
-        while self._pending and (block or self._pending[0].done()):
-            self._pending.popleft().result()
-
     def _finish(self) -> None:
-        self._raise_failures(block=True)
-        self._shutdown()
+        if self._pool is not None:
+            self._pool.finish()
         names = sorted(self._rgb, key=float)
         rgb = [f'{n} rgb/{n}.png\n' for n in names]
         with_depth = [n for n in names if self._rgb[n]]
@@ -492,11 +528,6 @@ class SequenceWriter:
         finally:
             self._lock.release()
 
-    def _shutdown(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
-
     def _abort(self) -> None:
         """Stop the encoders, remove ``PATH.partial`` and let go of the lock.
 
@@ -505,9 +536,9 @@ class SequenceWriter:
         """
         self._open = False
         try:
-            self._shutdown()
+            if self._pool is not None:
+                self._pool.close()
         finally:
-            self._pending.clear()
             try:
                 if self.partial.exists() or self.partial.is_symlink():
                     _remove(self.partial)

@@ -23,13 +23,12 @@ import cv2
 import numpy as np
 
 from thermbench.errors import InputError
+from thermbench.io.depthpng import DEPTH_FACTOR, read_depth_png
 
 if TYPE_CHECKING:
     import numpy.typing as npt
 
     F32 = npt.NDArray[np.float32]
-
-DEPTH_FACTOR = 5000.0
 
 # The recorded test sequences are simulated with seed 0; training seeds start here.
 FIRST_TRAIN_SEED = 100
@@ -110,7 +109,7 @@ def load_sequence(
             continue
         name = Path(parts[1]).name
         raw = _read_png(seq_dir / 'thermal_raw' / name).astype(np.float32)
-        depth = _read_png(seq_dir / parts[3]).astype(np.float32) / depth_factor
+        depth = read_depth_png(seq_dir / parts[3], depth_factor, dtype=np.float32)
         if size is not None and (raw.shape[1], raw.shape[0]) != size:
             raw = np.asarray(cv2.resize(raw, size, interpolation=cv2.INTER_AREA), np.float32)
         if (depth.shape[1], depth.shape[0]) != (raw.shape[1], raw.shape[0]):
