@@ -104,7 +104,8 @@ def test_pipeline_docs_list_exactly_the_schema() -> None:
 def test_model_contract_example_builds_a_model_that_follows_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from thermbench.depth.onnx import DepthModel, check_model
+    from thermbench.depth.contract import check_model
+    from thermbench.depth.runner import DepthModel
 
     text = (ROOT / 'docs' / 'model-contract.md').read_text(encoding='utf-8')
     (code,) = re.findall(r'```python\n(.*?)```', text, flags=re.S)
@@ -133,3 +134,24 @@ def test_extras_state_ranges_and_ci_pins_them_in_a_constraints_file() -> None:
     assert 'torch==2.13.0' in pins
     tests = _readme_commands()[1]
     assert '-c constraints/ci.txt' in tests
+
+
+def _first_indented_block(text: str) -> list[str]:
+    rows: list[str] = []
+    for line in text.splitlines():
+        if line.startswith('    ') and line.strip():
+            rows.append(' '.join(line.split()))
+        elif rows:
+            break
+    return rows
+
+
+def test_architecture_page_draws_the_package_docstrings_layers() -> None:
+    import thermbench
+
+    picture = _first_indented_block(thermbench.__doc__ or '')
+    assert picture, 'thermbench/__init__.py draws no layer picture'
+    page = (ROOT / 'docs' / 'architecture.md').read_text(encoding='utf-8')
+    block = re.search(r'## Layers\n+```\n(.*?)\n```', page, flags=re.S)
+    assert block, 'docs/architecture.md has no "## Layers" picture'
+    assert [' '.join(row.split()) for row in block.group(1).splitlines()] == picture
