@@ -62,7 +62,7 @@ def _slug(label: str) -> str:
 
 
 def test_sequences(work: Path) -> list[Sequence]:
-    """The recorded sequences, converted once into ``work/test``."""
+    """The simulated test sequences, converted once into ``work/test``."""
     seqs = []
     for name in TEST:
         out = work / 'test' / name
@@ -192,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
             rows[label] = [_metrics(predict_onnx(onnx_path, s), s) for s in tests]
 
     print(
-        f'Depth on the recorded sequences ({", ".join(TEST)}; mean of the three), '
+        f'Depth on the simulated sequences ({", ".join(TEST)}; mean of the three), '
         f'{args.steps} steps per variant at {w}x{h}\n'
     )
     print('| Model | AbsRel | RMSE | a1 | a2 | a3 | per sequence AbsRel | train s |')

@@ -1,4 +1,4 @@
-"""The recorded sequences in examples/data: what their README promises holds."""
+"""The simulated recordings in examples/data: what their README promises holds."""
 
 from __future__ import annotations
 

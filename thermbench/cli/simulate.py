@@ -1,4 +1,4 @@
-"""``thermbench simulate SCENARIO OUT``: render a recorded sequence and write it as a bag."""
+"""``thermbench simulate SCENARIO OUT``: render a simulated recording and write it as a bag."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Synthetic recorded sequences: scenes, a thermal sensor model, and bags written from them.
+"""Simulated recordings: scenes, a thermal sensor model, and bags written from them.
 
 Product code, not test code: users try the toolkit and make training data with it.
 """
