@@ -20,7 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from thermbench.depth.onnx import MODELS_DIR, DepthModel, check_model, time_steps
+from thermbench.depth.bench import time_steps
+from thermbench.depth.contract import check_model
+from thermbench.depth.registry import MODELS_DIR
+from thermbench.depth.runner import DepthModel
 
 ROOT = Path(__file__).resolve().parents[1]
 

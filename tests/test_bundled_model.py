@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from thermbench.convert import ConvertOptions, convert_bag
-from thermbench.depth.onnx import resolve_model
+from thermbench.depth.registry import resolve_model
 from thermbench.slam.run import run_slam
 
 EXAMPLES = Path(__file__).parents[1] / 'examples' / 'data'

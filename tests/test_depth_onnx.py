@@ -15,7 +15,8 @@ import onnx_fixtures as fx
 
 from thermbench.cli.main import main
 from thermbench.convert import ConvertOptions, convert_bag
-from thermbench.depth.onnx import DepthModel, ModelError, check_model
+from thermbench.depth.contract import ModelError, check_model
+from thermbench.depth.runner import DepthModel
 from thermbench.sim import SimOptions, simulate
 
 FIXED = {'thermbench.input': 'fixed:0,1000', 'thermbench.max_depth': '100'}

@@ -25,8 +25,9 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from thermbench import __version__
-from thermbench.depth.onnx import DepthModel, resolve_model
 from thermbench.depth.register import register_depth
+from thermbench.depth.registry import resolve_model
+from thermbench.depth.runner import DepthModel
 from thermbench.errors import InputError
 from thermbench.io.bags import Bag, open_bag
 from thermbench.io.calibration import read_extrinsics, read_intrinsics

@@ -488,7 +488,7 @@ def _check_input(pipe: Pipeline) -> tuple[Path | None, tuple[SimOptions, str] | 
 
 
 def _check_convert(pipe: Pipeline) -> ConvertOptions:
-    from thermbench.depth.onnx import resolve_model
+    from thermbench.depth.registry import resolve_model
 
     conv: dict[str, Any] = pipe.table('convert')
     for key in ('intrinsics', 'extrinsics'):

@@ -7,14 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from thermbench.depth.onnx import (
-    MODELS_DIR,
-    DepthModel,
-    check_model,
-    describe,
-    resolve_model,
-    time_steps,
-)
+from thermbench.depth.bench import describe, time_steps
+from thermbench.depth.contract import check_model
+from thermbench.depth.registry import MODELS_DIR, resolve_model
+from thermbench.depth.runner import DepthModel
 from thermbench.errors import InputError
 
 

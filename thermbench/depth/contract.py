@@ -1,7 +1,7 @@
-"""Recurrent depth (and refinement) models in ONNX: the contract checked, and a runner.
+"""The ONNX model contract: what a depth (or refinement) model file must expose, checked.
 
-The contract (docs/model-contract.md), which ``check_model`` reads off a file and ``DepthModel``
-relies on:
+The contract (docs/model-contract.md), which ``check_model`` reads off a file and
+``thermbench.depth.runner.DepthModel`` relies on:
 
 - one input ``thermal``, float32 ``[1, 1, H, W]``, normalised as the metadata key
   ``thermbench.input`` says (``minmax``, the default: each frame's min-max to [0, 1];
@@ -13,30 +13,24 @@ relies on:
   ``refined`` ``[1, 1, H', W']`` in [0, 1] (the T-RefNet image); a model may have only one
   of them (a refinement-only model has no ``depth``).
 
-Frames are resized to the model's input size and predictions back to the camera's, the
-depth in inverse depth (so near surfaces keep their edges and no sample averages a
-near and a far value into a phantom surface between them). The runner resets the state
-when asked (a new sequence, an FFC event) and by itself after a gap in time.
+Deliberately not here: running a model (``runner``), finding the bundled models
+(``registry``), timing and describing one (``bench``). ``onnx`` is imported only when a
+file is read.
 """
 
 from __future__ import annotations
 
-import logging
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-import cv2
 import numpy as np
 
 from thermbench.errors import InputError
 
 if TYPE_CHECKING:
     import numpy.typing as npt
-
-log = logging.getLogger(__name__)
 
 INPUT_KEY = 'thermbench.input'
 OUTPUT_KEY = 'thermbench.output'
@@ -45,10 +39,6 @@ MIN_DEPTH_KEY = 'thermbench.min_depth'
 STATE_IN = 'state_in_'
 STATE_OUT = 'state_out_'
 OutputKind = Literal['depth', 'inverse_depth']
-Provider = Literal['cpu', 'cuda', 'auto']
-
-#: Where the bundled models live; ``DEFAULT`` there names the default one.
-MODELS_DIR = Path(__file__).resolve().parents[1] / 'data' / 'models'
 
 Dim = int | str | None  # a fixed size, a symbolic name, or unknown
 
@@ -237,7 +227,7 @@ def check_model(path: Path) -> ModelContract:
             or input_shape[1] != 1
             or (input_shape[0] not in (1, None) and not isinstance(input_shape[0], str))
         ):
-            problems.append(f'input "thermal" must be [1,1,H,W], not {_shape_text(input_shape)}')
+            problems.append(f'input "thermal" must be [1,1,H,W], not {shape_text(input_shape)}')
         elif isinstance(input_shape[2], int) and isinstance(input_shape[3], int):
             size = (input_shape[3], input_shape[2])
 
@@ -256,8 +246,8 @@ def check_model(path: Path) -> ModelContract:
         shape_in, shape_out = _dims(value), _dims(out)
         if not _same_shape(shape_in, shape_out):
             problems.append(
-                f'state {suffix!r}: input {_shape_text(shape_in)} and output '
-                f'{_shape_text(shape_out)} differ in shape'
+                f'state {suffix!r}: input {shape_text(shape_in)} and output '
+                f'{shape_text(shape_out)} differ in shape'
             )
             continue
         if _elem_type(value) != float32 or _elem_type(out) != float32:
@@ -276,7 +266,7 @@ def check_model(path: Path) -> ModelContract:
             shape = _dims(outputs[name])
             shapes[name] = shape
             if len(shape) != 4 or shape[1] != 1 or (isinstance(shape[0], int) and shape[0] != 1):
-                problems.append(f'output {name!r} must be 1x1xHxW, not {_shape_text(shape)}')
+                problems.append(f'output {name!r} must be 1x1xHxW, not {shape_text(shape)}')
             elif _elem_type(outputs[name]) != float32:
                 problems.append(f'output {name!r} must be float32')
     if not shapes:
@@ -339,11 +329,12 @@ def _same_shape(a: tuple[Dim, ...], b: tuple[Dim, ...]) -> bool:
     )
 
 
-def _shape_text(shape: tuple[Dim, ...]) -> str:
+def shape_text(shape: tuple[Dim, ...]) -> str:
+    """A shape as the messages print it: ``[1,1,128,160]``, ``?`` for unknown."""
     return '[' + ','.join('?' if d is None else str(d) for d in shape) + ']'
 
 
-def _state_shapes(
+def state_shapes(
     path: Path, contract: ModelContract, size: tuple[int, int]
 ) -> dict[str, tuple[int, ...]]:
     """Concrete state shapes for frames of ``size`` (model input), resolving dynamic dims."""
@@ -364,7 +355,7 @@ def _state_shapes(
             if found is None or not all(isinstance(d, int) and d > 0 for d in found[1:]):
                 msg = (
                     f'model {path}: the shape of state {state.name!r} '
-                    f'{_shape_text(state.shape)} depends on dimensions thermbench cannot '
+                    f'{shape_text(state.shape)} depends on dimensions thermbench cannot '
                     'infer for this input size; export it with fixed state shapes'
                 )
                 raise ModelError(msg)
@@ -387,287 +378,3 @@ def _infer_output_shapes(path: Path, size: tuple[int, int]) -> dict[str, tuple[D
     except Exception:
         return {}
     return {o.name: _dims(o) for o in inferred.graph.output}
-
-
-@dataclass(frozen=True)
-class Prediction:
-    """One frame's outputs at the camera's size."""
-
-    depth: npt.NDArray[np.float32] | None
-    refined: npt.NDArray[np.uint8] | None
-
-
-def resolve_model(name: str | Path | None) -> Path:
-    """A model file from a path, a bundled model's name, or None for the bundled default.
-
-    Raises:
-        InputError: No such file or bundled model, or no bundled default.
-
-    """
-    bundled = sorted(p.stem for p in MODELS_DIR.glob('*.onnx'))
-    if name is None:
-        default = MODELS_DIR / 'DEFAULT'
-        if not default.is_file():
-            msg = 'thermbench ships no default depth model here; pass --model FILE.onnx'
-            raise InputError(msg)
-        name = default.read_text(encoding='utf-8').strip()
-    path = Path(name)
-    if path.is_file():
-        return path
-    candidate = MODELS_DIR / f'{name}.onnx'
-    if candidate.is_file():
-        return candidate
-    msg = (
-        f'model {name}: no such file and no bundled model of that name (bundled: '
-        f'{", ".join(bundled) or "none"})'
-    )
-    raise InputError(msg)
-
-
-def providers_for(provider: Provider) -> list[str]:
-    """onnxruntime's provider list for ``cpu``, ``cuda`` or ``auto``.
-
-    Raises:
-        InputError: ``cuda`` where this onnxruntime has no CUDA provider, or an unknown name.
-
-    """
-    import onnxruntime as ort
-
-    available = ort.get_available_providers()
-    has_cuda = 'CUDAExecutionProvider' in available
-    if provider == 'cpu' or (provider == 'auto' and not has_cuda):
-        return ['CPUExecutionProvider']
-    if provider in ('cuda', 'auto') and has_cuda:
-        return ['CUDAExecutionProvider', 'CPUExecutionProvider']
-    if provider == 'cuda':
-        msg = (
-            f'--model-provider cuda: this onnxruntime offers {", ".join(available)}; install '
-            'onnxruntime-gpu or use cpu'
-        )
-        raise InputError(msg)
-    msg = f'--model-provider {provider!r}: choose cpu, cuda or auto'
-    raise InputError(msg)
-
-
-class DepthModel:
-    """An ONNX model run frame by frame with its recurrent state carried between frames.
-
-    Args:
-        path: The model file.
-        frame_size: The camera's (width, height): frames come in, predictions go out, at
-            this size.
-        provider: ``cpu`` (default), ``cuda`` or ``auto``.
-        threads: onnxruntime's intra-op threads (None: its default).
-        max_gap_s: A frame more than this after the previous one starts afresh (the state
-            no longer describes what the camera sees).
-        need_depth, need_refined: Outputs the caller will use (checked here).
-
-    Raises:
-        ModelError: The model breaks the contract or lacks a needed output.
-        InputError: An unusable provider.
-
-    """
-
-    def __init__(
-        self,
-        path: Path,
-        *,
-        frame_size: tuple[int, int],
-        provider: Provider = 'cpu',
-        threads: int | None = None,
-        max_gap_s: float = 0.5,
-        need_depth: bool = False,
-        need_refined: bool = False,
-    ) -> None:
-        import onnxruntime as ort
-
-        self.path = Path(path)
-        self.contract = check_model(self.path)
-        self.contract.require(depth=need_depth, refined=need_refined)
-        self.frame_size = frame_size
-        self.size = self.contract.size or frame_size
-        self.max_gap_s = max_gap_s
-        options = ort.SessionOptions()
-        options.log_severity_level = 3
-        if threads is not None:
-            options.intra_op_num_threads = max(int(threads), 1)
-            options.inter_op_num_threads = 1
-        try:
-            self._session = ort.InferenceSession(
-                str(self.path), sess_options=options, providers=providers_for(provider)
-            )
-        except InputError:
-            raise
-        except Exception as err:
-            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            msg = f'model {self.path}: onnxruntime cannot load it ({first})'
-            raise ModelError(msg) from None
-        self._state_shapes = _state_shapes(self.path, self.contract, self.size)
-        self._outputs = [
-            name
-            for name, have in (('depth', self.contract.depth), ('refined', self.contract.refined))
-            if have
-        ] + [s.output for s in self.contract.states]
-        self._state: dict[str, npt.NDArray[np.float32]] = {}
-        self._last_stamp: float | None = None
-        self.frames = 0
-        self.resets = 0
-        self.reset()
-
-    def reset(self) -> None:
-        """Start afresh: zero state (at a new sequence, after an FFC, after a gap)."""
-        self._state = {
-            name: np.zeros(shape, np.float32) for name, shape in self._state_shapes.items()
-        }
-        self._last_stamp = None
-        self.resets += 1
-
-    def step(self, raw: npt.NDArray[Any], stamp_s: float | None = None) -> Prediction:
-        """Run one frame (H, W) of raw counts; the state moves on.
-
-        Raises:
-            ModelError: The prediction holds NaN, infinity or negative depth.
-            InputError: The frame is not the camera's size.
-
-        """
-        h, w = raw.shape[:2]
-        if (w, h) != self.frame_size or raw.ndim != 2:
-            cam = f'{self.frame_size[0]}x{self.frame_size[1]}'
-            msg = f'model {self.path}: a frame is {w}x{h}, the camera {cam}'
-            raise InputError(msg)
-        if stamp_s is not None:
-            if (
-                self._last_stamp is not None
-                and not 0 <= stamp_s - self._last_stamp <= self.max_gap_s
-            ):
-                log.info(
-                    'model state reset: %.3f s since the previous frame', stamp_s - self._last_stamp
-                )
-                self.reset()
-            self._last_stamp = stamp_s
-        x = self.contract.normalisation.apply(raw)
-        if (w, h) != self.size:
-            shrink = self.size[0] < w or self.size[1] < h
-            x = cv2.resize(  # type: ignore[assignment]
-                x, self.size, interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
-            )
-        feeds = {'thermal': x[np.newaxis, np.newaxis], **self._state}
-        try:
-            results = self._session.run(self._outputs, feeds)
-        except Exception as err:
-            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            msg = f'model {self.path}: onnxruntime failed on frame {self.frames} ({first})'
-            raise ModelError(msg) from None
-        named = dict(zip(self._outputs, results, strict=True))
-        for state in self.contract.states:
-            out = np.asarray(named[state.output], np.float32)
-            if out.shape != self._state_shapes[state.input]:
-                msg = (
-                    f'model {self.path}: state {state.name!r} came back {out.shape}, went in '
-                    f'{self._state_shapes[state.input]}'
-                )
-                raise ModelError(msg)
-            self._state[state.input] = out
-        self.frames += 1
-        depth = self._depth(named['depth']) if 'depth' in named else None
-        refined = self._refined(named['refined']) if 'refined' in named else None
-        return Prediction(depth, refined)
-
-    def _finite(self, out: npt.NDArray[Any], name: str) -> npt.NDArray[np.float32]:
-        arr = np.asarray(out, np.float32)
-        if arr.ndim != 4 or arr.shape[:2] != (1, 1):
-            msg = f'model {self.path}: output {name!r} is {list(arr.shape)}, not 1x1xHxW'
-            raise ModelError(msg)
-        if not np.all(np.isfinite(arr)):
-            msg = (
-                f'model {self.path}: the {name!r} output holds NaN or infinity at frame '
-                f'{self.frames - 1}; check the model and its {INPUT_KEY} normalisation '
-                f'({self.contract.normalisation})'
-            )
-            raise ModelError(msg)
-        return arr[0, 0]  # type: ignore[no-any-return]
-
-    def _depth(self, out: npt.NDArray[Any]) -> npt.NDArray[np.float32]:
-        c = self.contract
-        lo, hi = 1.0 / c.max_depth, 1.0 / c.min_depth
-        values = self._finite(out, 'depth')
-        if values.min() < 0:
-            # Clamping would turn it into min_depth everywhere: a plausible-looking lie.
-            msg = (
-                f'model {self.path}: the {c.output_kind!r} output is negative (min '
-                f'{float(values.min()):.3g}) at frame {self.frames - 1}; {c.output_kind} '
-                'must be in front of the camera: check the model and its '
-                f'{OUTPUT_KEY} metadata'
-            )
-            raise ModelError(msg)
-        if c.output_kind == 'inverse_depth':
-            inv = np.clip(values, lo, hi)
-        else:
-            inv = 1.0 / np.clip(values, c.min_depth, c.max_depth)
-        if inv.shape[::-1] != self.frame_size:
-            inv = np.asarray(cv2.resize(inv, self.frame_size, interpolation=cv2.INTER_LINEAR))
-        return (1.0 / np.clip(inv, lo, hi)).astype(np.float32)
-
-    def _refined(self, out: npt.NDArray[Any]) -> npt.NDArray[np.uint8]:
-        values = self._finite(out, 'refined')
-        if values.shape[::-1] != self.frame_size:
-            values = np.asarray(
-                cv2.resize(values, self.frame_size, interpolation=cv2.INTER_LINEAR), np.float32
-            )
-        return np.asarray(np.clip(np.rint(values * 255.0), 0, 255), np.uint8)
-
-
-def time_steps(model: DepthModel, *, frames: int, warmup: int = 5) -> npt.NDArray[np.float64]:
-    """Milliseconds of each of ``frames`` steps (after ``warmup``), on Boson-like raw frames.
-
-    The frames are synthetic: a level near 21,000 counts, a gradient and noise, at the
-    model's camera size; the state is carried as in ``convert``.
-    """
-
-    width, height = model.frame_size
-    rng = np.random.default_rng(0)
-    base = 21000 + 300 * np.linspace(0, 1, width)[np.newaxis, :] * np.ones((height, 1))
-    times = []
-    for i in range(warmup + frames):
-        raw = (base + rng.normal(0, 3, base.shape)).astype(np.uint16)
-        start = time.perf_counter()
-        model.step(raw)
-        if i >= warmup:
-            times.append((time.perf_counter() - start) * 1e3)
-    return np.asarray(times, np.float64)
-
-
-def describe(contract: ModelContract) -> str:
-    """``thermbench model info``: the contract as text, problems last."""
-    c = contract
-    lines = [
-        f'model:         {c.path}',
-        f'producer:      {c.producer or "-"} (opset {c.opset})',
-        f'parameters:    {c.parameters:,}',
-        f'input:         thermal {_shape_text(c.input_shape)}'
-        + (
-            f' ({c.size[0]}x{c.size[1]})'
-            if c.size
-            else ' (dynamic size: frames go in at their own)'
-        ),
-        f'normalisation: {c.normalisation}'
-        + ('' if INPUT_KEY in c.metadata else ' (default; not in metadata)'),
-        'outputs:       '
-        + ', '.join(n for n, have in (('depth', c.depth), ('refined', c.refined)) if have),
-        f'depth:         {c.output_kind}, clamped to {c.min_depth:g}..{c.max_depth:g} m'
-        if c.depth
-        else 'depth:         - (a refinement-only model)',
-        'state:         '
-        + (', '.join(f'{s.name} {_shape_text(s.shape)}' for s in c.states) or 'none (stateless)'),
-    ]
-    extra = {
-        k: v
-        for k, v in c.metadata.items()
-        if k not in (INPUT_KEY, OUTPUT_KEY, MIN_DEPTH_KEY, MAX_DEPTH_KEY)
-    }
-    for key, value in extra.items():
-        shown = value if len(value) <= 100 else value[:97] + '...'
-        lines.append(f'metadata:      {key} = {shown}')
-    lines.append('contract:      ' + ('ok' if not c.problems else f'{len(c.problems)} problem(s)'))
-    lines.extend(f'  - {p}' for p in c.problems)
-    return '\n'.join(lines)
