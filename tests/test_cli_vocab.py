@@ -11,7 +11,6 @@ import pytest
 from orbslam_child import needs_orbslam3, run_orbslam3, thermal_frames
 
 from thermbench.cli import main as cli_main
-from thermbench.cli import vocab as vocab_cli
 from thermbench.errors import InputError
 from thermbench.slam import vocabulary
 from thermbench.slam.settings import orbslam3_settings
@@ -109,7 +108,7 @@ def test_a_build_that_fails_leaves_the_old_file_and_nothing_partial(
         msg = f'{path}: simulated failure'
         raise InputError(msg)
 
-    monkeypatch.setattr(vocab_cli, 'read_vocabulary', broken)
+    monkeypatch.setattr(vocabulary, 'read_vocabulary', broken)  # as the CLI finds it
     code, _, err = run(['build', str(sequence), '-o', str(out), *SMALL, '--force'], capsys)
     assert code == 2 and 'simulated failure' in err
     assert out.read_text() == 'keep me'
@@ -182,7 +181,7 @@ def test_a_vocabulary_with_zero_weight_words_is_refused(
         weight[np.flatnonzero(built.is_leaf)[0]] = 0.0  # as plain idf gives a ubiquitous word
         return replace(built, weight=weight)
 
-    monkeypatch.setattr(vocab_cli, 'build_vocabulary', unweighted)
+    monkeypatch.setattr(vocabulary, 'build_vocabulary', unweighted)
     out = tmp_path / 'voc.txt'
     code, _, err = run(['build', str(sequence), '-o', str(out), *SMALL], capsys)
     assert code == 2

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import tempfile
 from contextlib import contextmanager, suppress
@@ -19,27 +20,14 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from thermbench.errors import InputError
-from thermbench.evaluation.formats import FORMATS, Trajectory, read_trajectory, split_bag_spec
-from thermbench.evaluation.trajectory import (
-    ALIGNMENTS,
-    MAX_DT_S,
-    AteResult,
-    SessionAte,
-    ate,
-    ate_session,
-    check_session_state,
-    is_session,
-    resolve_estimate,
-    resolve_groundtruth,
-)
+from thermbench.evaluation.choices import ALIGNMENTS, FORMATS, MAX_DT_S
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
 
-    from thermbench.evaluation.trajectory import Spread
+    from thermbench.evaluation.formats import Trajectory
+    from thermbench.evaluation.trajectory import AteResult, SessionAte, Spread
 
 
 _EVO_NOTE = (
@@ -122,7 +110,7 @@ def _resolve_flags(args: argparse.Namespace) -> None:
     args.est_format = args.est_format or shared or 'auto'
     for flag in ('--stamp-scale', '--gt-stamp-scale', '--est-stamp-scale'):
         value = getattr(args, flag[2:].replace('-', '_'))
-        if value is not None and not (np.isfinite(value) and value > 0):
+        if value is not None and not (math.isfinite(value) and value > 0):
             msg = f'{flag} must be positive, got {value}'
             raise InputError(msg)
     if args.gt_stamp_scale is None:
@@ -177,6 +165,14 @@ def _evaluate(
     args: argparse.Namespace,
 ) -> tuple[Trajectory, list[AteResult], list[tuple[str, SessionAte]]]:
     """The ground truth, one result per estimate (or run), and the sessions."""
+    from thermbench.evaluation.trajectory import (
+        ate,
+        ate_session,
+        check_session_state,
+        is_session,
+        resolve_estimate,
+    )
+
     gt = _read(args.groundtruth, args, 'gt')
     options = _options(args)
     rows: list[AteResult] = []
@@ -236,6 +232,9 @@ def _warnings_after_success() -> Iterator[None]:
 
 def _read(path: Path, args: argparse.Namespace, which: str) -> Trajectory:
     """GT or one EST file (or ``BAG:/topic``), with its own format and stamp scale."""
+    from thermbench.evaluation.formats import read_trajectory, split_bag_spec
+    from thermbench.evaluation.trajectory import resolve_estimate, resolve_groundtruth
+
     spec = str(path)
     if which == 'gt' and (path.is_dir() or split_bag_spec(spec) is None):
         path = resolve_groundtruth(path)

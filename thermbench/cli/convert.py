@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from thermbench.convert import ConvertOptions, convert_bag
 from thermbench.thermal.refine import DEFAULT_REFINE, REFINE_METHODS
 
 
@@ -141,6 +140,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Convert and print a summary."""
+    from thermbench.convert import ConvertOptions, convert_bag
+
     options = ConvertOptions(
         image=args.image,
         thermal_topic=args.thermal_topic,

@@ -10,7 +10,6 @@ from typing import Any
 
 from thermbench.cli.ate import _write_atomic, check_writable
 from thermbench.errors import InputError
-from thermbench.evaluation.depth import depth_metrics, load_pair
 
 
 def register(sub: Any) -> None:
@@ -34,6 +33,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the metrics in one table row; optionally write them as JSON."""
+    from thermbench.evaluation.depth import depth_metrics, load_pair
+
     if args.json is not None and args.json.exists() and not args.force:
         msg = f'{args.json} exists; pass --force to replace it'
         raise InputError(msg)

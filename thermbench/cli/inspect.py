@@ -15,9 +15,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from thermbench.io.bags import open_bag
-from thermbench.io.topics import survey_topics
-
 if TYPE_CHECKING:
     import argparse
 
@@ -44,6 +41,9 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Print the summary; BagError/InputError reach the caller for a damaged bag."""
+    from thermbench.io.bags import open_bag
+    from thermbench.io.topics import survey_topics
+
     with open_bag(args.bag, salvage=args.salvage) as bag:
         topics = bag.scan()
         survey = survey_topics(topics)

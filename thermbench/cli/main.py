@@ -1,9 +1,16 @@
-"""``thermbench`` entry point: the parser, logging, and the mapping of errors to exit codes."""
+"""``thermbench`` entry point: the parser, logging, and the mapping of errors to exit codes.
+
+Each command module's ``register`` needs only light imports (argparse, the names and
+defaults its help shows); what the command runs is imported in its ``run``, so that
+``thermbench --version`` and ``thermbench COMMAND --help`` import neither evo, matplotlib,
+scipy.spatial, torch nor onnxruntime (``tests/test_cli_startup.py``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import logging
 import os
 import signal
@@ -12,19 +19,6 @@ import threading
 from typing import TYPE_CHECKING
 
 from thermbench import __version__
-from thermbench.cli import (
-    ate,
-    convert,
-    depth_eval,
-    inspect,
-    model,
-    regress,
-    run,
-    run_slam,
-    simulate,
-    train,
-    vocab,
-)
 from thermbench.errors import ThermbenchError
 
 if TYPE_CHECKING:
@@ -33,18 +27,19 @@ if TYPE_CHECKING:
 
 log = logging.getLogger('thermbench')
 
+#: The command modules under ``thermbench.cli``, in the order ``--help`` lists them.
 COMMANDS = (
-    simulate,
-    inspect,
-    convert,
-    run_slam,
-    vocab,
-    ate,
-    depth_eval,
-    model,
-    train,
-    run,
-    regress,
+    'simulate',
+    'inspect',
+    'convert',
+    'run_slam',
+    'vocab',
+    'ate',
+    'depth_eval',
+    'model',
+    'train',
+    'run',
+    'regress',
 )
 
 
@@ -91,15 +86,19 @@ def build_parser() -> argparse.ArgumentParser:
         '-v', '--verbose', action='count', default=0, help='more logging (-vv for debug)'
     )
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
-    for module in COMMANDS:
-        module.register(sub)
+    for name in COMMANDS:
+        importlib.import_module(f'thermbench.cli.{name}').register(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:  # Ctrl-C while the command modules load
+        print('thermbench: interrupted', file=sys.stderr)
+        return 130
     logging.basicConfig(
         level=(logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)],
         format='%(levelname)s: %(message)s',
@@ -107,6 +106,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The command, with its errors and interruptions mapped to one line and an exit code."""
     try:
         with _sigterm_raises():
             return int(args.run(args))

@@ -5,12 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import numpy as np
-
-from thermbench.depth.bench import describe, time_steps
-from thermbench.depth.contract import check_model
-from thermbench.depth.registry import MODELS_DIR, resolve_model
-from thermbench.depth.runner import DepthModel
 from thermbench.errors import InputError
 
 
@@ -54,6 +48,10 @@ def register(sub: Any) -> None:
 
 def run_info(args: argparse.Namespace) -> int:
     """Print the contract; exit 2 when the model breaks it."""
+    from thermbench.depth.bench import describe
+    from thermbench.depth.contract import check_model
+    from thermbench.depth.registry import resolve_model
+
     contract = check_model(resolve_model(args.model))
     print(describe(contract))
     return 2 if contract.problems else 0
@@ -61,6 +59,12 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_bench(args: argparse.Namespace) -> int:
     """Time the model and print one table row."""
+    import numpy as np
+
+    from thermbench.depth.bench import time_steps
+    from thermbench.depth.contract import check_model
+    from thermbench.depth.registry import resolve_model
+    from thermbench.depth.runner import DepthModel
     from thermbench.geometry import parse_resolution  # the same WxH rules everywhere
 
     if args.frames < 1 or args.warmup < 0:
@@ -93,6 +97,9 @@ def run_bench(args: argparse.Namespace) -> int:
 
 def run_list(args: argparse.Namespace) -> int:
     """The bundled models, the default first."""
+    from thermbench.depth.contract import check_model
+    from thermbench.depth.registry import MODELS_DIR
+
     default_file = MODELS_DIR / 'DEFAULT'
     default = default_file.read_text(encoding='utf-8').strip() if default_file.is_file() else ''
     models = sorted(MODELS_DIR.glob('*.onnx'), key=lambda p: (p.stem != default, p.stem))

@@ -7,7 +7,6 @@ from pathlib import Path
 from typing import Any
 
 from thermbench.errors import InputError
-from thermbench.regress import junit_xml, regress, summary_markdown
 
 
 def register(sub: Any) -> None:
@@ -39,6 +38,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run, print the table, write the reports; 1 when anything regressed."""
+    from thermbench.regress import junit_xml, regress, summary_markdown
+
     report = regress(
         args.pipelines,
         baseline=args.baseline,

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from thermbench.pipeline import PipelineResult, load_pipeline, run_pipeline, run_suite
+if TYPE_CHECKING:
+    from thermbench.pipeline import PipelineResult
 
 
 def register(sub: Any) -> None:
@@ -40,6 +41,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run a pipeline (or each pipeline of a suite) and say where the report is."""
+    from thermbench.pipeline import load_pipeline, run_pipeline, run_suite
+
     if 'suite' in load_pipeline(args.pipeline, args.overrides).tables:
         suite = run_suite(args.pipeline, overrides=args.overrides, out_root=args.out)
         for member in suite.members:

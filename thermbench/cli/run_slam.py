@@ -6,8 +6,6 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from thermbench.slam.run import run_slam
-
 
 def register(sub: Any) -> None:
     """Add the ``run-slam`` subcommand."""
@@ -82,6 +80,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run and print one line per run and where the results are."""
+    from thermbench.slam.run import run_slam
+
     session = run_slam(
         args.sequence,
         backend=args.backend,

@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import Any
 
 from thermbench.errors import InputError
-from thermbench.io.bagwrite import BAG_FORMATS, COMPRESSIONS, BagFormat, bag_path
-from thermbench.sim import SCENARIOS, SimOptions, simulate
+from thermbench.io.bagformat import BAG_FORMATS, COMPRESSIONS, BagFormat
+from thermbench.sim.names import SCENARIO_NAMES
 
 _SUFFIX_FORMAT: dict[str, BagFormat] = {'.bag': 'ros1', '.mcap': 'mcap', '.db3': 'ros2'}
 
@@ -21,9 +21,9 @@ def register(sub: Any) -> None:
         help='render a synthetic recorded bag with exact ground truth',
         description='Render a scenario after the paper (thermal RAW16, RGB-D, mocap, '
         'tf_static) and write it as a real ROS1, ROS2 or MCAP bag. Same seed, same bytes.',
-        epilog='scenarios: ' + '; '.join(f'{name}' for name in SCENARIOS),
+        epilog='scenarios: ' + '; '.join(f'{name}' for name in SCENARIO_NAMES),
     )
-    p.add_argument('scenario', metavar='SCENARIO', help=f'one of: {", ".join(SCENARIOS)}')
+    p.add_argument('scenario', metavar='SCENARIO', help=f'one of: {", ".join(SCENARIO_NAMES)}')
     p.add_argument(
         'out',
         metavar='OUT',
@@ -84,6 +84,8 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Simulate and write the bag; print a one-line summary."""
     from thermbench.geometry import parse_resolution
+    from thermbench.io.bagwrite import bag_path
+    from thermbench.sim import SCENARIOS, SimOptions, simulate
 
     if args.scenario not in SCENARIOS:
         msg = f'unknown scenario {args.scenario!r}; choose one of {", ".join(SCENARIOS)}'

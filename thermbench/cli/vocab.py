@@ -15,19 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from thermbench.errors import InputError
-from thermbench.progress import progress
-from thermbench.slam.vocabulary import (
-    build_vocabulary,
-    default_vocabulary,
-    orb_descriptors,
-    read_training_image,
-    read_vocabulary,
-    training_images,
-    vocabulary_text,
-)
 
 
 def register(sub: Any) -> None:
@@ -117,6 +105,18 @@ def _check_build_args(args: argparse.Namespace) -> None:
 
 def run_build(args: argparse.Namespace) -> int:
     """Train, check and write the vocabulary; print a one-line summary."""
+    import numpy as np
+
+    from thermbench.progress import progress
+    from thermbench.slam.vocabulary import (
+        build_vocabulary,
+        orb_descriptors,
+        read_training_image,
+        read_vocabulary,
+        training_images,
+        vocabulary_text,
+    )
+
     _check_build_args(args)
     out: Path = args.output
     images = training_images(args.frames, every=args.every, max_frames=args.max_frames)
@@ -161,6 +161,8 @@ def run_build(args: argparse.Namespace) -> int:
 
 def run_check(args: argparse.Namespace) -> int:
     """Read the vocabulary strictly and print its shape."""
+    from thermbench.slam.vocabulary import default_vocabulary, read_vocabulary
+
     path: Path = args.vocabulary if args.vocabulary is not None else default_vocabulary()
     vocab = read_vocabulary(path)
     weights = vocab.weight[vocab.is_leaf]

@@ -23,13 +23,14 @@ import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 from evo.core.trajectory import PoseTrajectory3D
 from scipy.spatial.transform import Rotation, Slerp
 
 from thermbench.errors import InputError
+from thermbench.evaluation.choices import TrajectoryFormat
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -38,8 +39,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-TrajectoryFormat = Literal['auto', 'tum', 'euroc', 'kitti']
-FORMATS: tuple[TrajectoryFormat, ...] = ('auto', 'tum', 'euroc', 'kitti')
 CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
 #: Stamps above this are not seconds since 1970 (that is ~1.7e9) but nanoseconds.
 NS_STAMP = 1e12

@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from rosbags.interfaces import Connection
     from rosbags.typesys.store import Typestore
 
-    from thermbench.io.bagwrite import BagFormat
+    from thermbench.io.bagformat import BagFormat
 
 #: What rosbags (and the libraries under it) raise on damaged input *(measured)*:
 #: its own errors on most truncations; ``apsw`` errors mid-iteration on a damaged db3;

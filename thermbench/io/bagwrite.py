@@ -12,7 +12,7 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, get_args
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rosbags.rosbag1 import Writer as Ros1Writer
@@ -23,6 +23,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from thermbench.errors import InputError
 from thermbench.geometry import matrix_to_pose
+from thermbench.io.bagformat import BAG_FORMATS, COMPRESSIONS, BagFormat
 
 if TYPE_CHECKING:
     from types import TracebackType
@@ -33,15 +34,6 @@ if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
     from thermbench.geometry import FloatArray, Intrinsics
-
-BagFormat = Literal['ros1', 'ros2', 'mcap']
-BAG_FORMATS: tuple[str, ...] = get_args(BagFormat)
-#: Chunk compressions each format supports, the default first.
-COMPRESSIONS: dict[str, tuple[str, ...]] = {
-    'ros1': ('lz4', 'bz2', 'none'),
-    'mcap': ('zstd', 'none'),
-    'ros2': ('none',),
-}
 
 IMAGE = 'sensor_msgs/msg/Image'
 CAMERA_INFO = 'sensor_msgs/msg/CameraInfo'

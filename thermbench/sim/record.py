@@ -19,7 +19,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from thermbench.errors import InputError
-from thermbench.io.bagwrite import BagFormat, BagWriter, Transform
+from thermbench.io.bagformat import BagFormat
+from thermbench.io.bagwrite import BagWriter, Transform
 from thermbench.progress import progress
 from thermbench.sim.scenarios import SCENARIOS, Scenario
 from thermbench.sim.scene import cast

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from thermbench.geometry import FloatArray, Intrinsics
+from thermbench.sim.names import SCENARIO_NAMES
 from thermbench.sim.scene import Lamp, Material, Scene
 
 Motion = Callable[[float], FloatArray]
@@ -615,4 +616,5 @@ def uav_corridor(
 
 
 SCENARIOS: dict[str, Callable[[np.random.Generator, tuple[int, int], tuple[int, int]], Scenario]]
-SCENARIOS = {'bright_line': bright_line, 'dark_circle': dark_circle, 'uav_corridor': uav_corridor}
+# The names live in ``sim.names`` (light, for the CLI's help); the scenes are here.
+SCENARIOS = dict(zip(SCENARIO_NAMES, (bright_line, dark_circle, uav_corridor), strict=True))
