@@ -104,11 +104,8 @@ def test_pipeline_docs_list_exactly_the_schema() -> None:
 def test_model_contract_example_builds_a_model_that_follows_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    try:
-        from thermbench.depth.contract import check_model
-        from thermbench.depth.runner import DepthModel
-    except ImportError:  # a tree from before depth/onnx.py was split (issue 14 item 6)
-        from thermbench.depth.onnx import DepthModel, check_model  # type: ignore[no-redef]
+    from thermbench.depth.contract import check_model
+    from thermbench.depth.runner import DepthModel
 
     text = (ROOT / 'docs' / 'model-contract.md').read_text(encoding='utf-8')
     (code,) = re.findall(r'```python\n(.*?)```', text, flags=re.S)
