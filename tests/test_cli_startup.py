@@ -95,3 +95,18 @@ def test_the_names_help_shows_are_the_ones_the_library_uses() -> None:
     assert (trajectory.ALIGNMENTS, trajectory.MAX_DT_S) == (choices.ALIGNMENTS, choices.MAX_DT_S)
     assert formats.TrajectoryFormat is choices.TrajectoryFormat
     assert bagwrite.COMPRESSIONS is bagformat.COMPRESSIONS
+
+
+def test_importing_the_pipeline_and_plots_leaves_the_users_backend_and_pyplot_alone() -> None:
+    done = _run("""
+        import sys
+        import matplotlib
+
+        matplotlib.use('svg')  # a notebook's or a user's own choice
+        import thermbench.evaluation.plots
+        import thermbench.pipeline
+
+        print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)
+    """)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ['svg', 'False']

@@ -1,9 +1,11 @@
 """Paper-style figures of ``ate`` results: trajectories, positions and per-axis errors.
 
 Each figure is one panel group about a paper column wide (3.5 in) with 8 pt text, so it
-can go into a paper as written. The Agg backend is selected here, in this module, and
-every style is passed explicitly: nothing is read from or written to the user's home or
-matplotlib rc files (unlike evo, whose settings file is written on first import).
+can go into a paper as written. Figures are ``matplotlib.figure.Figure`` objects drawn on
+their own Agg canvas, without ``pyplot``: importing this module selects no backend (a
+notebook keeps its own) and no figure is registered anywhere. Every style is passed
+explicitly: nothing is read from or written to the user's home or matplotlib rc files
+(unlike evo, whose settings file is written on first import).
 
 Deliberately not here: computing errors (``thermbench.evaluation.trajectory``), and
 interactive windows.
@@ -14,19 +16,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-import matplotlib as mpl
 import numpy as np
-
-mpl.use('Agg')
-
-import matplotlib.pyplot as plt
+from matplotlib import rc_context
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
-
-    from matplotlib.figure import Figure
 
     from thermbench.evaluation.trajectory import AteResult, Trajectory
 
@@ -67,16 +65,26 @@ def _t0(groundtruth: Trajectory) -> float:
     return float(groundtruth.stamps_s[0])
 
 
+def _figure(
+    width_in: float, height_in: float, *, layout: Literal['constrained'] | None = None
+) -> Figure:
+    """A figure on its own Agg canvas (created inside the style's ``rc_context``)."""
+    fig = Figure(figsize=(width_in, height_in), layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def figure_top_view(
     groundtruth: Trajectory, results: Sequence[AteResult], labels: Sequence[str] | None = None
 ) -> Figure:
     """The x-y plane: ground truth and every aligned estimate, equal axis scales."""
-    with plt.rc_context(_STYLE):
+    with rc_context(_STYLE):
         xy = groundtruth.xyz[:, :2]
         span = np.maximum(np.ptp(xy, axis=0), 1e-3)
         # The figure's shape follows the trajectory's, so equal axes waste no space.
         height = float(np.clip(COLUMN_IN * span[1] / span[0] + 0.9, 1.8, 4.0))
-        fig, ax = plt.subplots(figsize=(COLUMN_IN, height), layout='constrained')
+        fig = _figure(COLUMN_IN, height, layout='constrained')
+        ax = fig.subplots()
         ax.plot(groundtruth.xyz[:, 0], groundtruth.xyz[:, 1], color=_GT_COLOR, ls='--', lw=1.2,
                 label='ground truth')  # fmt: skip
         for i, (r, name) in enumerate(zip(results, _labels(results, labels), strict=True)):
@@ -96,8 +104,8 @@ def figure_3d(
     groundtruth: Trajectory, results: Sequence[AteResult], labels: Sequence[str] | None = None
 ) -> Figure:
     """A 3D view of ground truth and every aligned estimate."""
-    with plt.rc_context(_STYLE):
-        fig = plt.figure(figsize=(COLUMN_IN, 3.3))
+    with rc_context(_STYLE):
+        fig = _figure(COLUMN_IN, 3.3)
         ax: Any = fig.add_axes(
             (0.0, 0.02, 0.86, 0.84), projection='3d'
         )  # Axes3D: mpl_toolkits has no type information
@@ -129,8 +137,9 @@ def figure_xyz(
 ) -> Figure:
     """x, y and z against time: ground truth and every aligned estimate."""
     t0 = _t0(groundtruth)
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(3, 1, figsize=(COLUMN_IN, 3.6), sharex=True, layout='constrained')
+    with rc_context(_STYLE):
+        fig = _figure(COLUMN_IN, 3.6, layout='constrained')
+        axes = fig.subplots(3, 1, sharex=True)
         names = _labels(results, labels)
         for k, ax in enumerate(axes):
             ax.plot(groundtruth.stamps_s - t0, groundtruth.xyz[:, k], color=_GT_COLOR, ls='--',
@@ -155,8 +164,9 @@ def figure_axis_errors(
     error (ME) of every estimate on that axis, in the estimate's colour.
     """
     t0 = _t0(groundtruth)
-    with plt.rc_context(_STYLE):
-        fig, axes = plt.subplots(3, 1, figsize=(COLUMN_IN, 3.8), sharex=True, layout='constrained')
+    with rc_context(_STYLE):
+        fig = _figure(COLUMN_IN, 3.8, layout='constrained')
+        axes = fig.subplots(3, 1, sharex=True)
         names = _labels(results, labels)
         for k, ax in enumerate(axes):
             top = 0.0
@@ -221,11 +231,10 @@ def write_figures(
         fig = make(groundtruth, results, labels)
         tmp = path.with_name(f'.{path.name}.tmp')
         try:
-            with plt.rc_context(_STYLE):
+            with rc_context(_STYLE):
                 fig.savefig(tmp, format=fmt)
             tmp.replace(path)
         finally:
-            plt.close(fig)
             tmp.unlink(missing_ok=True)
         written.append(path)
     return written
