@@ -16,8 +16,6 @@ import json
 import logging
 import platform
 import time
-from collections import deque
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -43,7 +41,7 @@ from thermbench.io.messages import (
 )
 from thermbench.io.paths import check_output_apart
 from thermbench.io.topics import TopicChoice, choose_topics
-from thermbench.io.tum import SequenceWriter, staging_paths
+from thermbench.io.tum import SequenceWriter, WorkPool, staging_paths
 from thermbench.progress import progress
 from thermbench.slam.settings import orbslam3_settings
 from thermbench.sync import Pair, StreamAssociator
@@ -52,11 +50,10 @@ from thermbench.thermal.nuc import NucDetector
 from thermbench.thermal.refine import DEFAULT_REFINE, parse_refiner
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
-
     import numpy.typing as npt
 
     from thermbench.geometry import FloatArray, Intrinsics
+    from thermbench.thermal.refine import Refiner
 
 log = logging.getLogger(__name__)
 
@@ -160,6 +157,9 @@ def convert_bag(
 ) -> ConvertReport:
     """Convert ``bag_path`` into the TUM RGB-D sequence directory ``out``.
 
+    The job in five steps: open the bag and choose its topics; the cameras' geometry;
+    stream the frames into the sequence; its ground truth; its settings and provenance.
+
     Returns:
         What was converted.
 
@@ -173,203 +173,204 @@ def convert_bag(
     _check_options(opts)
     _check_apart(bag_path, out, opts)
     started = time.perf_counter()
-    model_refine, _, after_spec = opts.refine.partition('+')
-    uses_model = model_refine == MODEL
-    refiner = None if uses_model else parse_refiner(opts.refine)
-    # model+STEPS: classical 8-bit steps (e.g. clahe) after the model's refined image.
-    after = parse_refiner(after_spec) if uses_model and after_spec else None
-    if opts.colormap:
-        apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)  # fail before reading
-    thermal = opts.image == 'thermal'
+    refiner, after = _refiners(opts)  # a bad --refine or --colormap fails before reading
     with open_bag(bag_path, salvage=opts.salvage) as bag:
-        choice = choose_topics(
-            bag.topics,
-            thermal=opts.thermal_topic,
-            depth='none' if opts.depth == 'none' else opts.depth_topic,
-            rgb=opts.rgb_topic if not thermal else 'none',
-            gt=opts.gt_topic,
-            required=(opts.image, 'depth') if opts.depth == 'sensor' else (opts.image,),
+        choice, image_topic = _open_topics(bag, opts)
+        geometry = _camera_geometry(bag, choice, image_topic, opts)
+        depth_model, refine_model = _models(opts, geometry.image_cam)
+        stage = ImageStage(
+            refiner=refiner,
+            after=after,
+            depth_model=depth_model,
+            refine_model=refine_model,
+            colormap=opts.colormap,
         )
-        # The image stream: the clock everything pairs with and the camera of the output.
-        image_topic = choice.thermal if thermal else choice.rgb
-        image_info = choice.thermal_info if thermal else choice.rgb_info
-        assert image_topic is not None
-        image_cam = _image_intrinsics(bag, image_topic, image_info, opts)
-        tf = bag.static_transforms(choice.tf_static) if choice.tf_static else StaticTransforms()
-        depth_cam, t_image_depth = _depth_geometry(bag, choice, image_topic, opts, tf)
-        depth_model, refine_model = _models(opts, image_cam)
         window = _window(bag, opts)
-        report = ConvertReport(
-            sequence=str(out),
-            bag=str(bag_path),
-            topics={
-                'image': opts.image,
-                'thermal': choice.thermal if thermal else None,
-                'thermal_info': choice.thermal_info if thermal else None,
-                'rgb': None if thermal else choice.rgb,
-                'rgb_info': None if thermal else choice.rgb_info,
-                'depth': choice.depth,
-                'depth_info': choice.depth_info,
-                'groundtruth': choice.gt,
-                'tf_static': choice.tf_static,
-            },
-            salvage=bag.salvage_note,
+        report = _new_report(bag, bag_path, out, choice, opts)
+        # Ground truth is read before the frames (a bad topic fails before anything is
+        # written) and written after them, cut to the span the frames cover.
+        gt = (
+            _groundtruth(bag, choice, image_topic, opts, geometry.tf, window) if choice.gt else None
         )
-        gt = _groundtruth(bag, choice, image_topic, opts, tf, window) if choice.gt else None
-
-        nuc = NucDetector()
-        assoc: StreamAssociator[_Frame, npt.NDArray[np.float32]] = StreamAssociator(
-            max_dt=opts.max_dt
-        )
-        dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
-        stamps: list[float] = []
         with SequenceWriter(
             out,
             force=force,
             depth_factor=opts.depth_factor,
             keep_raw=opts.keep_raw,
             workers=opts.workers,
-            depth_gt=depth_model is not None and depth_cam is not None,
+            depth_gt=depth_model is not None and geometry.depth_cam is not None,
         ) as seq:
-            # Registration and handing frames to the writer run on one background thread
-            # (numpy and OpenCV release the GIL), overlapping with reading and refining.
-            stage = _Background(depth=4)
-
-            def write(
-                stamp: float,
-                frame: _Frame,
-                depth_src: npt.NDArray[np.float32] | None,
-            ) -> None:
-                sensor = None
-                if depth_src is not None and depth_cam is not None:
-                    sensor = register_depth(
-                        depth_src,
-                        source=depth_cam,
-                        target=image_cam,
-                        t_target_source=t_image_depth,
-                    )
-                if frame.predicted is None:
-                    seq.add(stamp, frame.image, sensor, frame.raw if opts.keep_raw else None)
-                else:
-                    seq.add(
-                        stamp,
-                        frame.image,
-                        frame.predicted,
-                        frame.raw if opts.keep_raw else None,
-                        depth_gt_m=sensor,
-                    )
-
-            def emit(pairs: list[Pair[_Frame, npt.NDArray[np.float32]]]) -> None:
-                for pair in pairs:
-                    if opts.depth == 'sensor' and pair.other is None:
-                        dropped['no_depth'] += 1
-                        continue
-                    stage.submit(write, pair.stamp_s, pair.item, pair.other)
-                    stamps.append(pair.stamp_s)
-
-            topics = [image_topic] + ([choice.depth] if choice.depth else [])
-            total = bag.topics[image_topic].count + (
-                bag.topics[choice.depth].count if choice.depth else 0
-            )
-            try:
-                thermal_index = 0
-                for topic, recv_ns, msg in progress(
-                    bag.messages(topics, start_ns=window[0], end_ns=window[1]),
-                    total=total,
-                    desc=f'convert {bag_path.name}',
-                ):
-                    t = (stamp_ns(msg) if opts.stamp == 'header' else recv_ns) * 1e-9
-                    if topic == image_topic and not thermal:
-                        report.thermal_frames += 1
-                        bgr = _colour_bgr(msg, topic, image_cam)
-                        thermal_index += 1
-                        if (thermal_index - 1) % opts.every:
-                            dropped['every'] += 1
-                            continue
-                        emit(assoc.push_master(t, _Frame(bgr, bgr)))
-                    elif topic == image_topic:
-                        report.thermal_frames += 1
-                        raw = decode_image(msg, topic=topic)
-                        _check_thermal(raw, topic, image_cam)
-                        status = nuc.update(raw, t)
-                        if status.event is not None:
-                            # The offset jumped: re-acquire the range, forget the state.
-                            for stateful in (refiner, after, depth_model, refine_model):
-                                if stateful is not None:
-                                    stateful.reset()
-                        if status.frozen:
-                            dropped['ffc_frozen'] += 1
-                            continue
-                        thermal_index += 1
-                        if refiner is not None:
-                            gray = refiner(raw)
-                        if (thermal_index - 1) % opts.every:
-                            dropped['every'] += 1
-                            continue
-                        predicted = None
-                        if depth_model is not None:
-                            prediction = depth_model.step(raw, t)
-                            predicted = prediction.depth
-                            if refiner is None and refine_model is None:
-                                assert prediction.refined is not None  # checked in _models
-                                gray = prediction.refined
-                        if refine_model is not None:
-                            refined = refine_model.step(raw, t).refined
-                            assert refined is not None  # checked in _models
-                            gray = refined
-                        if after is not None:
-                            gray = after(gray)
-                        image = apply_colormap(gray, opts.colormap) if opts.colormap else gray
-                        emit(assoc.push_master(t, _Frame(raw, image, predicted)))
-                    else:
-                        report.depth_frames += 1
-                        depth = _depth_metres(msg, topic)
-                        if not np.any(depth > 0):
-                            if not report.depth_frames_empty:
-                                log.warning(
-                                    'depth topic %s: the frame at %.6f s holds no valid depth '
-                                    '(every pixel NaN, infinite or 0); frames like it are kept '
-                                    'and counted as depth_frames_empty in thermbench.json',
-                                    topic,
-                                    t,
-                                )
-                            report.depth_frames_empty += 1
-                        emit(assoc.push_other(t, depth))
-                emit(assoc.finish())
-            except BaseException:
-                stage.abort()  # nothing may still write into the partial directory
-                raise
-            stage.drain()
-            if not stamps:
-                msg = (
-                    f'{bag_path}: no thermal frame could be written ({_why_empty(report, dropped)})'
-                )
-                raise InputError(msg)
-            report.frames_written = len(stamps)
-            report.span_s = (stamps[0], stamps[-1])
-            nuc.finish()  # a bag that ends inside a freeze still records it
-            report.nuc_events = [asdict(e) for e in nuc.events]
-            dropped['depth_unmatched'] = assoc.stats.other_unmatched
-            dropped['duplicates'] = assoc.stats.duplicates
-            dropped['out_of_order'] = assoc.stats.out_of_order
-            report.dropped = dropped
-            report.model = _model_report(depth_model, refine_model)
+            stream = _FrameStream(seq, geometry, stage, opts, report)
+            stamps = stream.run(bag, bag_path, choice, window)
+            report.model = stage.model_report()
             if gt is not None:
                 report.groundtruth_poses = _write_groundtruth(seq, gt, stamps, choice)
-            fps = _frame_rate(stamps)
-            seq.write_text(
-                'orbslam3.yaml',
-                orbslam3_settings(image_cam, fps=fps, depth_factor=opts.depth_factor, rgb=False),
-            )
-            report.wall_s = time.perf_counter() - started
-            seq.write_json('thermbench.json', _provenance(report, opts, image_cam, fps))
+            _write_settings(seq, report, opts, geometry.image_cam, stamps, started)
     log.info('converted %s: %d frames', bag_path, report.frames_written)
     return report
 
 
-# -- pieces ---------------------------------------------------------------------------------
+# -- the steps ------------------------------------------------------------------------------
 
 MODEL = 'model'
+
+
+def _refiners(opts: ConvertOptions) -> tuple[Refiner | None, Refiner | None]:
+    """The classical refiner (None with ``--refine model``), and ``model+STEPS``' steps."""
+    model_refine, _, after_spec = opts.refine.partition('+')
+    uses_model = model_refine == MODEL
+    refiner = None if uses_model else parse_refiner(opts.refine)
+    # model+STEPS: classical 8-bit steps (e.g. clahe) after the model's refined image.
+    after = parse_refiner(after_spec) if uses_model and after_spec else None
+    if opts.colormap:
+        apply_colormap(np.zeros((2, 2), np.uint8), opts.colormap)
+    return refiner, after
+
+
+def _open_topics(bag: Bag, opts: ConvertOptions) -> tuple[TopicChoice, str]:
+    """Step 1: the topics to read, and the image topic (the clock everything pairs with)."""
+    thermal = opts.image == 'thermal'
+    choice = choose_topics(
+        bag.topics,
+        thermal=opts.thermal_topic,
+        depth='none' if opts.depth == 'none' else opts.depth_topic,
+        rgb=opts.rgb_topic if not thermal else 'none',
+        gt=opts.gt_topic,
+        required=(opts.image, 'depth') if opts.depth == 'sensor' else (opts.image,),
+    )
+    image_topic = choice.thermal if thermal else choice.rgb
+    assert image_topic is not None  # required above
+    return choice, image_topic
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """The cameras of a conversion: the image camera the output is in, and the depth camera."""
+
+    image_topic: str
+    image_cam: Intrinsics
+    tf: StaticTransforms
+    depth_cam: Intrinsics | None
+    t_image_depth: FloatArray
+
+
+def _camera_geometry(
+    bag: Bag, choice: TopicChoice, image_topic: str, opts: ConvertOptions
+) -> _Geometry:
+    """Step 2: intrinsics of both cameras and the depth camera's pose in the image camera."""
+    image_info = choice.thermal_info if opts.image == 'thermal' else choice.rgb_info
+    image_cam = _image_intrinsics(bag, image_topic, image_info, opts)
+    tf = bag.static_transforms(choice.tf_static) if choice.tf_static else StaticTransforms()
+    depth_cam, t_image_depth = _depth_geometry(bag, choice, image_topic, opts, tf)
+    return _Geometry(image_topic, image_cam, tf, depth_cam, t_image_depth)
+
+
+def _new_report(
+    bag: Bag, bag_path: Path, out: Path, choice: TopicChoice, opts: ConvertOptions
+) -> ConvertReport:
+    thermal = opts.image == 'thermal'
+    return ConvertReport(
+        sequence=str(out),
+        bag=str(bag_path),
+        topics={
+            'image': opts.image,
+            'thermal': choice.thermal if thermal else None,
+            'thermal_info': choice.thermal_info if thermal else None,
+            'rgb': None if thermal else choice.rgb,
+            'rgb_info': None if thermal else choice.rgb_info,
+            'depth': choice.depth,
+            'depth_info': choice.depth_info,
+            'groundtruth': choice.gt,
+            'tf_static': choice.tf_static,
+        },
+        salvage=bag.salvage_note,
+    )
+
+
+class ImageStage:
+    """Raw thermal frames to the 8-bit image ORB-SLAM3 sees, and the depth predicted from them.
+
+    Owns the chain ``--refine`` and ``--depth model`` describe: a classical refiner, or the
+    refined output of an ONNX model (``refine_model``'s, else the depth model's) followed by
+    the classical ``model+STEPS`` (``after``); then the colour map. Every step with state
+    forgets it together in ``reset`` (the caller's cue: an FFC event); the models also start
+    afresh by themselves after a gap in time (their ``max_gap_s``).
+
+    Args:
+        refiner: The classical refiner (None: the image comes from a model).
+        after: Classical 8-bit steps after a model's refined image.
+        depth_model: Predicts depth (and may give the refined image).
+        refine_model: A separate model for the refined image.
+        colormap: Colour-map the image (a ``thermbench.thermal.colormap`` name).
+
+    Raises:
+        ValueError: Nothing gives the image (no refiner and no model with a refined output).
+
+    """
+
+    def __init__(
+        self,
+        *,
+        refiner: Refiner | None = None,
+        after: Refiner | None = None,
+        depth_model: DepthModel | None = None,
+        refine_model: DepthModel | None = None,
+        colormap: str | None = None,
+    ) -> None:
+        if refiner is None and refine_model is None and depth_model is None:
+            msg = 'ImageStage needs a refiner or a model with a refined output'
+            raise ValueError(msg)
+        self.refiner = refiner
+        self.after = after
+        self.depth_model = depth_model
+        self.refine_model = refine_model
+        self.colormap = colormap
+
+    def reset(self) -> None:
+        """Forget every step's state: the next frame is mapped as if it were the first."""
+        for stateful in (self.refiner, self.after, self.depth_model, self.refine_model):
+            if stateful is not None:
+                stateful.reset()
+
+    def skip(self, raw: npt.NDArray[Any]) -> None:
+        """A frame left out of the output (``--every``).
+
+        The classical refiner still sees it, so that its range follows the camera at the
+        camera's rate; the models (the costly part) do not run.
+        """
+        if self.refiner is not None:
+            self.refiner(raw)
+
+    def __call__(
+        self, raw: npt.NDArray[Any], t: float
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32] | None]:
+        """The frame ``raw`` (H, W) of raw counts at ``t`` seconds: its image, predicted depth.
+
+        Returns:
+            The 8-bit image, (H, W) gray or (H, W, 3) BGR with a colour map; the predicted
+            depth in metres, (H, W) float32, or None without a depth model.
+
+        """
+        gray = self.refiner(raw) if self.refiner is not None else None
+        predicted = None
+        if self.depth_model is not None:
+            prediction = self.depth_model.step(raw, t)
+            predicted = prediction.depth
+            if gray is None and self.refine_model is None:
+                gray = prediction.refined
+        if self.refine_model is not None:
+            gray = self.refine_model.step(raw, t).refined
+        if gray is None:
+            msg = 'the model gave no refined image'  # DepthModel(need_refined=True) checks
+            raise ValueError(msg)
+        if self.after is not None:
+            gray = self.after(gray)
+        image = apply_colormap(gray, self.colormap) if self.colormap else gray
+        return image, predicted
+
+    def model_report(self) -> dict[str, Any] | None:
+        """The models used, for ``thermbench.json`` (None without one)."""
+        return _model_report(self.depth_model, self.refine_model)
 
 
 @dataclass
@@ -379,6 +380,173 @@ class _Frame:
     raw: npt.NDArray[Any]
     image: npt.NDArray[np.uint8]
     predicted: npt.NDArray[np.float32] | None = None
+
+
+class _FrameStream:
+    """Step 3: image and depth messages in time order, paired, into the sequence.
+
+    Registration and handing frames to the writer run on one background thread (numpy and
+    OpenCV release the GIL), overlapping with reading and refining.
+    """
+
+    def __init__(
+        self,
+        seq: SequenceWriter,
+        geometry: _Geometry,
+        stage: ImageStage,
+        opts: ConvertOptions,
+        report: ConvertReport,
+    ) -> None:
+        self.seq = seq
+        self.geometry = geometry
+        self.stage = stage
+        self.opts = opts
+        self.report = report
+        self.nuc = NucDetector()
+        self.assoc: StreamAssociator[_Frame, npt.NDArray[np.float32]] = StreamAssociator(
+            max_dt=opts.max_dt
+        )
+        self.dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
+        self.stamps: list[float] = []
+        self._images = 0  # image frames counted by --every
+
+    def run(
+        self, bag: Bag, bag_path: Path, choice: TopicChoice, window: tuple[int | None, int | None]
+    ) -> list[float]:
+        """Read, pair and write every frame; fill the report in; the stamps written.
+
+        Raises:
+            InputError: A frame is unusable, or no frame could be written.
+
+        """
+        image_topic = self.geometry.image_topic
+        topics = [image_topic] + ([choice.depth] if choice.depth else [])
+        total = sum(bag.topics[topic].count for topic in topics)
+        messages = progress(
+            bag.messages(topics, start_ns=window[0], end_ns=window[1]),
+            total=total,
+            desc=f'convert {bag_path.name}',
+        )
+        pool = WorkPool(1, limit=4, name='convert')
+        try:
+            for topic, recv_ns, msg in messages:
+                t = (stamp_ns(msg) if self.opts.stamp == 'header' else recv_ns) * 1e-9
+                if topic != image_topic:
+                    self._emit(pool, self.assoc.push_other(t, self._depth(msg, topic, t)))
+                elif frame := self._image(msg, topic, t):
+                    self._emit(pool, self.assoc.push_master(t, frame))
+            self._emit(pool, self.assoc.finish())
+        except BaseException:
+            pool.close()  # nothing may still write into the partial directory
+            raise
+        pool.finish()
+        self._tally(bag_path)
+        return self.stamps
+
+    def _image(self, msg: Any, topic: str, t: float) -> _Frame | None:
+        """An image message as a frame to pair, or None when it is left out."""
+        self.report.thermal_frames += 1
+        cam = self.geometry.image_cam
+        if self.opts.image == 'rgb':
+            bgr = _colour_bgr(msg, topic, cam)
+            return _Frame(bgr, bgr) if self._keep() else None
+        raw = decode_image(msg, topic=topic)
+        _check_thermal(raw, topic, cam)
+        status = self.nuc.update(raw, t)
+        if status.event is not None:
+            self.stage.reset()  # the offset jumped: re-acquire the range, forget the state
+        if status.frozen:
+            self.dropped['ffc_frozen'] += 1
+            return None
+        if not self._keep():
+            self.stage.skip(raw)
+            return None
+        image, predicted = self.stage(raw, t)
+        return _Frame(raw, image, predicted)
+
+    def _keep(self) -> bool:
+        """Whether the next image frame is kept by ``--every``."""
+        self._images += 1
+        if (self._images - 1) % self.opts.every:
+            self.dropped['every'] += 1
+            return False
+        return True
+
+    def _depth(self, msg: Any, topic: str, t: float) -> npt.NDArray[np.float32]:
+        self.report.depth_frames += 1
+        depth = _depth_metres(msg, topic)
+        if not np.any(depth > 0):
+            if not self.report.depth_frames_empty:
+                log.warning(
+                    'depth topic %s: the frame at %.6f s holds no valid depth '
+                    '(every pixel NaN, infinite or 0); frames like it are kept '
+                    'and counted as depth_frames_empty in thermbench.json',
+                    topic,
+                    t,
+                )
+            self.report.depth_frames_empty += 1
+        return depth
+
+    def _emit(self, pool: WorkPool, pairs: list[Pair[_Frame, npt.NDArray[np.float32]]]) -> None:
+        for pair in pairs:
+            if self.opts.depth == 'sensor' and pair.other is None:
+                self.dropped['no_depth'] += 1
+                continue
+            pool.submit(self._write, pair.stamp_s, pair.item, pair.other)
+            self.stamps.append(pair.stamp_s)
+
+    def _write(
+        self, stamp: float, frame: _Frame, depth_src: npt.NDArray[np.float32] | None
+    ) -> None:
+        geo = self.geometry
+        sensor = None
+        if depth_src is not None and geo.depth_cam is not None:
+            sensor = register_depth(
+                depth_src,
+                source=geo.depth_cam,
+                target=geo.image_cam,
+                t_target_source=geo.t_image_depth,
+            )
+        raw = frame.raw if self.opts.keep_raw else None
+        if frame.predicted is None:
+            self.seq.add(stamp, frame.image, sensor, raw)
+        else:
+            self.seq.add(stamp, frame.image, frame.predicted, raw, depth_gt_m=sensor)
+
+    def _tally(self, bag_path: Path) -> None:
+        report, dropped = self.report, self.dropped
+        if not self.stamps:
+            msg = f'{bag_path}: no thermal frame could be written ({_why_empty(report, dropped)})'
+            raise InputError(msg)
+        report.frames_written = len(self.stamps)
+        report.span_s = (self.stamps[0], self.stamps[-1])
+        self.nuc.finish()  # a bag that ends inside a freeze still records it
+        report.nuc_events = [asdict(e) for e in self.nuc.events]
+        dropped['depth_unmatched'] = self.assoc.stats.other_unmatched
+        dropped['duplicates'] = self.assoc.stats.duplicates
+        dropped['out_of_order'] = self.assoc.stats.out_of_order
+        report.dropped = dropped
+
+
+def _write_settings(  # noqa: PLR0917 - private, one caller
+    seq: SequenceWriter,
+    report: ConvertReport,
+    opts: ConvertOptions,
+    cam: Intrinsics,
+    stamps: list[float],
+    started: float,
+) -> None:
+    """Step 5: ``orbslam3.yaml`` for the image camera, and ``thermbench.json``."""
+    fps = _frame_rate(stamps)
+    seq.write_text(
+        'orbslam3.yaml',
+        orbslam3_settings(cam, fps=fps, depth_factor=opts.depth_factor, rgb=False),
+    )
+    report.wall_s = time.perf_counter() - started
+    seq.write_json('thermbench.json', _provenance(report, opts, cam, fps))
+
+
+# -- pieces ---------------------------------------------------------------------------------
 
 
 def _models(opts: ConvertOptions, cam: Intrinsics) -> tuple[DepthModel | None, DepthModel | None]:
@@ -419,32 +587,6 @@ def _model_report(*models: DepthModel | None) -> dict[str, Any] | None:
         if m is not None
     }
     return used or None
-
-
-class _Background:
-    """One worker thread with a bounded queue; the first failure re-raises in the caller."""
-
-    def __init__(self, *, depth: int) -> None:
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix='convert')
-        self._pending: deque[Future[None]] = deque()
-        self._depth = depth
-
-    def submit(self, fn: Callable[..., None], *args: Any) -> None:
-        while self._pending and (self._pending[0].done() or len(self._pending) >= self._depth):
-            self._pending.popleft().result()
-        self._pending.append(self._pool.submit(fn, *args))
-
-    def abort(self) -> None:
-        """Wait for what is running and drop the rest, keeping the caller's exception."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
-        self._pending.clear()
-
-    def drain(self) -> None:
-        try:
-            while self._pending:
-                self._pending.popleft().result()
-        finally:
-            self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _check_options(opts: ConvertOptions) -> None:
