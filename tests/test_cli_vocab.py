@@ -56,7 +56,7 @@ def test_build_from_a_sequence_writes_a_vocabulary_check_accepts(
     vocab = read_vocabulary(out)
     assert (vocab.k, vocab.levels) == (4, 2)
     assert 4 < vocab.n_words <= 16
-    assert not list(tmp_path.glob('.*partial'))
+    assert not list(tmp_path.glob('.*'))  # no temporary file left
     code, stdout, _ = run(['check', str(out)], capsys)
     assert code == 0
     assert f'k=4 L=2 scoring=0 weighting=0, {vocab.n_nodes} nodes, {vocab.n_words} words' in stdout

@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from disks import FILLER, fill, tmpfs
 
 from thermbench.errors import InputError
-from thermbench.io.paths import check_output_apart
+from thermbench.io.paths import check_output_apart, write_atomic
 
 
 def test_output_equal_to_input_is_refused(tmp_path: Path) -> None:
@@ -55,3 +56,43 @@ def test_siblings_are_fine(tmp_path: Path) -> None:
     bag.write_bytes(b'bag')
     check_output_apart(tmp_path / 'x_seq', [bag])
     check_output_apart(tmp_path / 'x.mcap.seq', [bag])
+
+
+def test_write_atomic_writes_text_or_bytes_and_leaves_no_temporary_file(tmp_path: Path) -> None:
+    text, data = tmp_path / 'r.json', tmp_path / 'f.png'
+    text.write_text('old')
+    write_atomic(text, '{"é": 1}\n')
+    write_atomic(data, b'\x89PNG\x00')
+    assert text.read_text(encoding='utf-8') == '{"é": 1}\n'
+    assert data.read_bytes() == b'\x89PNG\x00'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['f.png', 'r.json']
+
+
+def test_write_atomic_keeps_the_old_file_when_the_check_refuses_the_new_one(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / 'voc.txt'
+    out.write_text('keep me')
+    seen: list[str] = []
+
+    def refuse(tmp: Path) -> None:
+        seen.append(tmp.read_text())  # the check reads the complete new file
+        msg = 'malformed'
+        raise InputError(msg)
+
+    with pytest.raises(InputError, match='malformed'):
+        write_atomic(out, 'new', check=refuse)
+    assert seen == ['new']
+    assert out.read_text() == 'keep me'
+    assert list(tmp_path.iterdir()) == [out]
+
+
+def test_write_atomic_on_a_full_disk_raises_and_keeps_the_old_file(tmp_path: Path) -> None:
+    with tmpfs(tmp_path / 'disk', size='1m') as disk:
+        out = disk / 'report.json'
+        out.write_text('old')
+        fill(disk)
+        with pytest.raises(OSError, match='No space left'):
+            write_atomic(out, 'x' * 100_000)
+        assert out.read_text() == 'old'
+        assert sorted(p.name for p in disk.iterdir()) == [FILLER, 'report.json']

@@ -48,7 +48,7 @@ from thermbench.evaluation.trajectory import (
     ate_session,
     read_tum,
 )
-from thermbench.io.paths import check_output_apart
+from thermbench.io.paths import check_output_apart, write_atomic
 from thermbench.sim import SCENARIOS, SimOptions, simulate
 from thermbench.slam.run import run_slam
 from thermbench.thermal.refine import parse_refiner
@@ -624,8 +624,8 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
     resolved = {'file': str(pipe.path), 'name': pipe.name, 'tables': pipe.tables}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        (out / 'pipeline.json').write_text(
-            json.dumps({**resolved, 'thermbench': __version__}, indent=2)
+        write_atomic(
+            out / 'pipeline.json', json.dumps({**resolved, 'thermbench': __version__}, indent=2)
         )
     except OSError as err:
         msg = f'--out {out_root}: cannot write {out}: {err.strerror or err}'
@@ -645,7 +645,7 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
     with stage('convert'):
         if not reused:
             convert_bag(bag, seq, plan.convert, force=True)
-            marker.write_text(json.dumps({'hash': fingerprint, 'bag': str(bag)}))
+            write_atomic(marker, json.dumps({'hash': fingerprint, 'bag': str(bag)}))
     slam = plan.slam
     with stage('slam'):
         session = run_slam(
@@ -742,9 +742,9 @@ def _simulate(options: SimOptions, fmt: str, out: Path) -> Path:
         msg = f'{bag} exists and is not the bag this pipeline simulated there; it is kept'
         raise InputError(msg)
     marker = out / 'input.json'
-    marker.write_text(json.dumps({'bag': bag.name, 'writing': True}))
+    write_atomic(marker, json.dumps({'bag': bag.name, 'writing': True}))
     simulate(bag, options, fmt=fmt, force=True)  # type: ignore[arg-type]
-    marker.write_text(json.dumps({'bag': bag.name, 'hash': stamp, 'files': _bag_files(bag)}))
+    write_atomic(marker, json.dumps({'bag': bag.name, 'hash': stamp, 'files': _bag_files(bag)}))
     return bag
 
 
@@ -840,7 +840,8 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
             [_median_run(ate) for _, ate in shown],
             labels=[m.out_dir.name for m, _ in shown],
         )
-    (out / 'report.json').write_text(
+    write_atomic(
+        out / 'report.json',
         json.dumps(
             {
                 'suite': suite.name,
@@ -849,7 +850,7 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
                 'figures': [str(f.relative_to(out)) for f in figures],
             },
             indent=2,
-        )
+        ),
     )
     head = '| metric (median over runs) | ' + ' | '.join(names) + ' |'
     rule = '|---|' + '---|' * len(names)
@@ -871,7 +872,7 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
         f'{pictures}\n'
     )
     path = out / 'report.md'
-    path.write_text(md)
+    write_atomic(path, md)
     return path
 
 
@@ -906,7 +907,8 @@ def _write_report(  # noqa: PLR0917 - private, one caller
     reused: bool,
     stages: dict[str, float],
 ) -> Path:
-    (out / 'report.json').write_text(
+    write_atomic(
+        out / 'report.json',
         json.dumps(
             {
                 'pipeline': pipe.name,
@@ -916,7 +918,7 @@ def _write_report(  # noqa: PLR0917 - private, one caller
                 'figures': [str(f.relative_to(out)) for f in figures],
             },
             indent=2,
-        )
+        ),
     )
     rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in _rows(metrics))
     pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
@@ -929,7 +931,7 @@ def _write_report(  # noqa: PLR0917 - private, one caller
         f'{pictures}\n'
     )
     path = out / 'report.md'
-    path.write_text(md)
+    write_atomic(path, md)
     return path
 
 

@@ -30,13 +30,13 @@ import difflib
 import json
 import math
 import xml.etree.ElementTree as ET
-from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.io.paths import write_atomic
 from thermbench.pipeline import DEPTH_METRICS, Plan, check_out, execute, prepare_all
 
 #: Significant digits of a recorded baseline value (ORB-SLAM3 varies in the third).
@@ -324,14 +324,10 @@ def _write_baseline(
         sort_keys=True,
         allow_nan=False,
     )
-    tmp = baseline.with_name(f'.{baseline.name}.tmp')
     try:
         baseline.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text + '\n')
-        tmp.replace(baseline)
+        write_atomic(baseline, text + '\n')
     except OSError as err:
-        with suppress(OSError):
-            tmp.unlink(missing_ok=True)
         msg = f'cannot write the baseline {baseline}: {err.strerror or err}'
         raise InputError(msg) from None
 

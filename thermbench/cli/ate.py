@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from thermbench.errors import InputError
 from thermbench.evaluation.choices import ALIGNMENTS, FORMATS, MAX_DT_S
+from thermbench.io.paths import write_atomic
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
@@ -139,9 +140,9 @@ def run(args: argparse.Namespace) -> int:
         gt, rows, sessions = _evaluate(args)
     print(format_table(rows, sessions))
     if args.json is not None:
-        _write_atomic(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
+        write_result(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
     if args.csv is not None:
-        _write_atomic(args.csv, _csv(rows))
+        write_result(args.csv, _csv(rows))
     if args.plot is not None:
         from thermbench.evaluation.plots import write_figures
 
@@ -424,17 +425,18 @@ def _probe(folder: Path) -> str | None:
     return None
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same directory."""
-    tmp = path.with_name(f'.{path.name}.tmp')
+def write_result(path: Path, text: str) -> None:
+    """Write a result file atomically (its folder made if need be), or say why not.
+
+    Raises:
+        InputError: The file cannot be written (a full disk, a read-only folder).
+
+    """
     try:
         if path.parent != Path():
             path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text, encoding='utf-8')
-        tmp.replace(path)
+        write_atomic(path, text)
     except OSError as err:
-        with suppress(OSError):  # on a read-only file system even this fails
-            tmp.unlink(missing_ok=True)
         msg = f'{path}: cannot write ({err.strerror or err}); free space or choose another path'
         raise InputError(msg) from None
 

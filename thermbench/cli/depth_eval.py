@@ -8,7 +8,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from thermbench.cli.ate import _write_atomic, check_writable
+from thermbench.cli.ate import check_writable, write_result
 from thermbench.errors import InputError
 
 
@@ -56,5 +56,5 @@ def run(args: argparse.Namespace) -> int:
     print('  '.join(c.rjust(w) for c, w in zip(row, widths, strict=True)))
     if args.json is not None:
         out = {'pred': str(args.pred), 'gt': str(args.gt), 'files': names, **asdict(m)}
-        _write_atomic(args.json, json.dumps(out, indent=2) + '\n')
+        write_result(args.json, json.dumps(out, indent=2) + '\n')
     return 0

@@ -38,6 +38,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run, print the table, write the reports; 1 when anything regressed."""
+    from thermbench.io.paths import write_atomic
     from thermbench.regress import junit_xml, regress, summary_markdown
 
     report = regress(
@@ -60,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         if path is not None:
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                path.write_text(text)
+                write_atomic(path, text)
             except OSError as err:
                 msg = f'cannot write {path}: {err.strerror or err}'
                 raise InputError(msg) from None

@@ -107,6 +107,7 @@ def run_build(args: argparse.Namespace) -> int:
     """Train, check and write the vocabulary; print a one-line summary."""
     import numpy as np
 
+    from thermbench.io.paths import write_atomic
     from thermbench.progress import progress
     from thermbench.slam.vocabulary import (
         build_vocabulary,
@@ -141,14 +142,8 @@ def run_build(args: argparse.Namespace) -> int:
         )
         raise InputError(msg)
     out.parent.mkdir(parents=True, exist_ok=True)
-    partial = out.with_name(f'.{out.name}.partial')
-    try:
-        partial.write_text(vocabulary_text(vocab), encoding='ascii')
-        read_vocabulary(partial)  # what ORB-SLAM3 gets must pass the strict reader
-        partial.replace(out)
-    except BaseException:
-        partial.unlink(missing_ok=True)
-        raise
+    # What ORB-SLAM3 gets must pass the strict reader before it replaces anything.
+    write_atomic(out, vocabulary_text(vocab), encoding='ascii', check=read_vocabulary)
     wall = time.perf_counter() - start
     size_mb = out.stat().st_size / 1e6
     print(

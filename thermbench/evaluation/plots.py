@@ -13,6 +13,7 @@ interactive windows.
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -22,6 +23,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
+
+from thermbench.io.paths import write_atomic
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -229,12 +232,9 @@ def write_figures(
     written = []
     for (_, make), path in zip(FIGURES.items(), figure_paths(out_dir, fmt), strict=True):
         fig = make(groundtruth, results, labels)
-        tmp = path.with_name(f'.{path.name}.tmp')
-        try:
-            with rc_context(_STYLE):
-                fig.savefig(tmp, format=fmt)
-            tmp.replace(path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        image = io.BytesIO()
+        with rc_context(_STYLE):
+            fig.savefig(image, format=fmt)
+        write_atomic(path, image.getvalue())
         written.append(path)
     return written

@@ -1,15 +1,21 @@
-"""Where outputs may go: never onto, over or inside what a command reads.
+"""Where outputs may go, and how one file is written so that no reader sees half of it.
 
 Every command that writes (``convert``, ``run-slam``, ``run``, ``simulate``, ``train``)
 removes or replaces its output when asked (``--force``) or writes into it. If that output
-were the input recording, or a folder holding it, the user's data would be gone. This is
-the one check they all call before doing any work.
+were the input recording, or a folder holding it, the user's data would be gone.
+``check_output_apart`` is the one check they all call before doing any work.
 
-Deliberately not here: whether an output exists (``--force`` is each writer's own rule).
+``write_atomic`` is the one way a single result file (JSON, CSV, a report, a figure, a
+vocabulary, a baseline) is written: into a temporary file beside it, then renamed over
+it, so the file under its final name is either the old one or the complete new one.
+
+Deliberately not here: whether an output exists (``--force`` is each writer's own rule),
+and directories (``SequenceWriter`` and ``run-slam`` publish theirs by renaming).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -17,7 +23,7 @@ from typing import TYPE_CHECKING
 from thermbench.errors import InputError
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
+    from collections.abc import Callable, Iterable
 
 
 def _real(path: Path) -> Path:
@@ -62,3 +68,38 @@ def check_output_apart(output: Path, inputs: Iterable[Path], *, what: str = 'the
             'choose an output outside it'
         )
         raise InputError(msg)
+
+
+def write_atomic(
+    path: Path,
+    data: str | bytes,
+    *,
+    encoding: str = 'utf-8',
+    check: Callable[[Path], object] | None = None,
+) -> None:
+    """Write ``data`` (text or bytes) to ``path`` through ``.NAME.tmp`` in the same folder.
+
+    The temporary file is renamed over ``path`` (atomic on one file system, as
+    ``os.replace``) only when it is complete and, if given, ``check(tmp)`` returned: a
+    check that raises keeps the previous file. The temporary file never outlives the call.
+    The folder must exist; the new file gets the permissions any new file gets (umask).
+
+    Raises:
+        OSError: The write or the rename failed (a full disk, a read-only folder); the
+            caller says what the file was for.
+
+    """
+    path = Path(path)
+    tmp = path.with_name(f'.{path.name}.tmp')
+    try:
+        if isinstance(data, bytes):
+            tmp.write_bytes(data)
+        else:
+            tmp.write_text(data, encoding=encoding)
+        if check is not None:
+            check(tmp)
+        tmp.replace(path)
+    finally:
+        # On a read-only file system even this fails; the original error is the one to see.
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
