@@ -237,28 +237,7 @@ def orbslam3_settings(
     size = new_size or (width, height)
     if n_levels is None:
         n_levels = default_levels(size[0], size[1], scale_factor)
-    cx, cy = float(intrinsics.cx), float(intrinsics.cy)
-    if new_size is not None:
-        # ORB-SLAM3 scales cx by the resize factor s, but cv::resize maps pixel centres:
-        # cx' = (cx + 0.5) s - 0.5. Written so that its product is that: a 160 px image
-        # resized to 320 would otherwise have its principal point off by 0.5 px.
-        cx += 0.5 - 0.5 * width / new_size[0]
-        cy += 0.5 - 0.5 * height / new_size[1]
-    dist = tuple(intrinsics.distortion) + (0.0,) * 5
-    settings: Settings = {
-        'File.version': '1.0',
-        'Camera.type': 'PinHole',
-        'Camera1.fx': float(intrinsics.fx),
-        'Camera1.fy': float(intrinsics.fy),
-        'Camera1.cx': cx,
-        'Camera1.cy': cy,
-    }
-    if intrinsics.distortion_model == 'equidistant':
-        settings['Camera.type'] = 'KannalaBrandt8'
-        settings.update({f'Camera1.k{i + 1}': float(dist[i]) for i in range(4)})
-    else:
-        names = ('Camera1.k1', 'Camera1.k2', 'Camera1.p1', 'Camera1.p2', 'Camera1.k3')
-        settings.update({n: float(d) for n, d in zip(names, dist[:5], strict=True)})
+    settings = _camera_settings(intrinsics, new_size)
     settings.update(
         {
             'Camera.width': int(width),
@@ -292,6 +271,33 @@ def orbslam3_settings(
             'Camera1.cx/cy are\n# shifted so that its scaled principal point is exact.\n'
         )
     return dump_settings(settings).replace('%YAML:1.0\n', '%YAML:1.0\n' + header, 1)
+
+
+def _camera_settings(intrinsics: Intrinsics, new_size: tuple[int, int] | None) -> Settings:
+    """The ``File.version`` and ``Camera1.*`` keys for ``intrinsics`` (resized to ``new_size``)."""
+    cx, cy = float(intrinsics.cx), float(intrinsics.cy)
+    if new_size is not None:
+        # ORB-SLAM3 scales cx by the resize factor s, but cv::resize maps pixel centres:
+        # cx' = (cx + 0.5) s - 0.5. Written so that its product is that: a 160 px image
+        # resized to 320 would otherwise have its principal point off by 0.5 px.
+        cx += 0.5 - 0.5 * intrinsics.width / new_size[0]
+        cy += 0.5 - 0.5 * intrinsics.height / new_size[1]
+    dist = tuple(intrinsics.distortion) + (0.0,) * 5
+    settings: Settings = {
+        'File.version': '1.0',
+        'Camera.type': 'PinHole',
+        'Camera1.fx': float(intrinsics.fx),
+        'Camera1.fy': float(intrinsics.fy),
+        'Camera1.cx': cx,
+        'Camera1.cy': cy,
+    }
+    if intrinsics.distortion_model == 'equidistant':
+        settings['Camera.type'] = 'KannalaBrandt8'
+        settings.update({f'Camera1.k{i + 1}': float(dist[i]) for i in range(4)})
+    else:
+        names = ('Camera1.k1', 'Camera1.k2', 'Camera1.p1', 'Camera1.p2', 'Camera1.k3')
+        settings.update({n: float(d) for n, d in zip(names, dist[:5], strict=True)})
+    return settings
 
 
 def _node_value(node: cv2.FileNode) -> SettingValue:
@@ -393,14 +399,32 @@ def validate_settings(
 
     """
 
-    def fail(key: str, what: str) -> NoReturn:
-        msg = f'{source}: {key} {what}'
-        raise InputError(msg)
+    _check_kinds(settings, rgbd=rgbd, source=source)
+    _check_values(settings, rgbd=rgbd, source=source)
+    if image_size is not None:
+        width, height = image_size
+        got = (settings['Camera.width'], settings['Camera.height'])
+        if got != (width, height):
+            _fail(
+                source,
+                'Camera.width/Camera.height',
+                f'are {got[0]}x{got[1]} but the images are {width}x{height}; ORB-SLAM3 does '
+                'not check this and fails to initialise',
+            )
 
+
+def _fail(source: str, key: str, what: str) -> NoReturn:
+    msg = f'{source}: {key} {what}'
+    raise InputError(msg)
+
+
+def _check_kinds(settings: Mapping[str, SettingValue], *, rgbd: bool, source: str) -> None:
+    """The version, the camera type, and every key ORB-SLAM3 reads there, of its kind."""
     version = settings.get('File.version')
     if version != '1.0':
         shown = 'missing' if version is None else f'{version!r}'
-        fail(
+        _fail(
+            source,
             'File.version',
             f'is {shown}; without File.version: "1.0" ORB-SLAM3 reads the file in its old '
             'format, which thermbench neither writes nor checks',
@@ -408,7 +432,11 @@ def validate_settings(
     required = {**REQUIRED, **(REQUIRED_RGBD if rgbd else {})}
     camera_type = settings.get('Camera.type')
     if camera_type not in CAMERA_TYPES:
-        fail('Camera.type', f'is {camera_type!r}; expected one of {", ".join(CAMERA_TYPES)}')
+        _fail(
+            source,
+            'Camera.type',
+            f'is {camera_type!r}; expected one of {", ".join(CAMERA_TYPES)}',
+        )
     if camera_type == 'KannalaBrandt8':
         required.update(
             dict.fromkeys(('Camera1.k1', 'Camera1.k2', 'Camera1.k3', 'Camera1.k4'), 'real')
@@ -418,7 +446,7 @@ def validate_settings(
         required.update(dict.fromkeys(('Camera1.k2', 'Camera1.p1', 'Camera1.p2'), 'real'))
     for key in required:
         if key not in settings or settings[key] is None:
-            fail(key, 'is missing (ORB-SLAM3 requires it and exits without it)')
+            _fail(source, key, 'is missing (ORB-SLAM3 requires it and exits without it)')
     for key, kind in {**OPTIONAL, **required}.items():
         if key not in settings or (key not in required and settings[key] is None):
             continue
@@ -426,7 +454,14 @@ def validate_settings(
         found = _kind_of(value)
         if found != kind:
             shown = _format(value) if found in ('int', 'real', 'string') else found
-            fail(key, f'is {shown} ({found}); ORB-SLAM3 requires {_KIND_WORDS[kind]}')
+            _fail(source, key, f'is {shown} ({found}); ORB-SLAM3 requires {_KIND_WORDS[kind]}')
+
+
+def _check_values(settings: Mapping[str, SettingValue], *, rgbd: bool, source: str) -> None:
+    """The values ORB-SLAM3 would fail on, once every key is there and of its kind."""
+
+    def fail(key: str, what: str) -> NoReturn:
+        _fail(source, key, what)
 
     def number(key: str) -> float:
         value = settings[key]
@@ -461,15 +496,6 @@ def validate_settings(
         for key in REQUIRED_RGBD:
             if not number(key) > 0:
                 fail(key, f'is {settings[key]}; it must be positive')
-    if image_size is not None:
-        width, height = image_size
-        got = (settings['Camera.width'], settings['Camera.height'])
-        if got != (width, height):
-            fail(
-                'Camera.width/Camera.height',
-                f'are {got[0]}x{got[1]} but the images are {width}x{height}; ORB-SLAM3 does '
-                'not check this and fails to initialise',
-            )
 
 
 def _parse_override(item: str) -> tuple[str, str]:
