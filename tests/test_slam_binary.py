@@ -18,9 +18,10 @@ from pathlib import Path
 import pytest
 
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.slam.backend import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY, LOG, SlamJob
+from thermbench.slam.backend import SlamJob
 from thermbench.slam.binary import ENV_BIN, BinaryBackend, resolve_executable
 from thermbench.slam.process import Cancelled, Children
+from thermbench.slam.runs import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY, LOG
 
 POSE = '1.000000 0.1 0.2 0.3 0.0 0.0 0.0 1.0\n'
 

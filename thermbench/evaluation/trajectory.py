@@ -14,16 +14,14 @@ directories, and, through ``ate_session``, a whole session of runs, summarised b
 and spread: a session ``run-slam`` did not finish (``.partial``, ``.failed``) only when
 asked, and then said to be over k of n runs.
 
-Deliberately not here: plotting (``thermbench.evaluation.plots``), writing files, and
-association by interpolation (poses are matched, never resampled, as in the TUM tools).
+Deliberately not here: plotting (``thermbench.evaluation.plots``), writing files,
+association by interpolation (poses are matched, never resampled, as in the TUM tools),
+and where ``run-slam`` puts its sessions and what ``tracking.csv`` says
+(``thermbench.slam.runs``, whose paths and tallies this module receives).
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import re
-from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -39,6 +37,17 @@ from thermbench.evaluation.formats import (
     read_trajectory,
     read_tum,
     split_bag_spec,
+)
+from thermbench.slam.runs import (
+    TRACKING_CSV,
+    SessionState,
+    is_session,
+    read_ok_fraction,
+    run_directories,
+    runs_listed,
+    session_state,
+    unfinished,
+    unfinished_sessions,
 )
 
 __all__ = [
@@ -77,18 +86,15 @@ if TYPE_CHECKING:
     Array = npt.NDArray[np.float64]
 
 Align = Literal['se3', 'sim3', 'origin', 'none']
-SessionState = Literal['complete', 'partial', 'failed']
 DeltaUnit = Literal['m', 's', 'f']
 
 ALIGNMENTS: tuple[Align, ...] = ('se3', 'sim3', 'origin', 'none')
 #: Largest stamp difference of a matched pair: evo's default (``--t_max_diff``).
 MAX_DT_S = 0.01
-TRACKING_CSV = 'tracking.csv'
 #: A gap between consecutive matched poses longer than this many median periods is
 #: counted as not covered.
 GAP_PERIODS = 3.0
 _MIN_POSES: dict[str, int] = {'se3': 3, 'sim3': 3, 'origin': 1, 'none': 1}
-_RUN_DIR = re.compile(r'run_\d+')
 
 
 @dataclass(frozen=True)
@@ -269,60 +275,6 @@ def resolve_groundtruth(path: Path) -> Path:
     return path
 
 
-def run_directories(session: Path) -> list[Path]:
-    """The ``run_NN`` directories of a session (or of ``runs/<sequence>``'s latest)."""
-    session = Path(session)
-    runs = sorted(p for p in session.iterdir() if p.is_dir() and _RUN_DIR.fullmatch(p.name))
-    if not runs and (session / 'latest').exists():
-        latest = session / 'latest'
-        target = latest if latest.is_dir() else session / latest.read_text().strip()
-        return run_directories(target)
-    return runs
-
-
-def session_state(path: Path) -> tuple[SessionState, Path]:
-    """Whether a session (or the session holding a run directory) is complete, and which.
-
-    ``run-slam`` writes a session as ``<ts>.partial`` and renames it ``<ts>`` when it is
-    done, or ``<ts>.failed`` when no run succeeded: a ``.partial`` session is one that
-    was interrupted, or is still running.
-    """
-    path = Path(path)
-    if not path.is_dir():
-        return 'complete', path
-    session = path.parent if _RUN_DIR.fullmatch(path.name) else path
-    if not _RUN_DIR.fullmatch(path.name) and not any(
-        p.is_dir() and _RUN_DIR.fullmatch(p.name) for p in path.iterdir()
-    ):
-        latest = session / 'latest'
-        if latest.exists():
-            session = latest.resolve() if latest.is_dir() else session / latest.read_text().strip()
-    suffixes: tuple[SessionState, ...] = ('partial', 'failed')
-    for suffix in suffixes:
-        if session.name.endswith(f'.{suffix}'):
-            return suffix, session
-    return 'complete', session
-
-
-def runs_listed(session: Path) -> int:
-    """How many runs a session was to hold.
-
-    ``session.json``'s plan (run-slam writes it before the first run), else
-    ``summary.json``'s list, else the run directories.
-    """
-    with suppress(OSError, ValueError, KeyError, TypeError):
-        planned = json.loads((Path(session) / 'session.json').read_text(encoding='utf-8'))['runs']
-        if isinstance(planned, int) and planned > 0:
-            return max(planned, len(run_directories(session)))
-    try:
-        listed = json.loads((Path(session) / 'summary.json').read_text(encoding='utf-8'))['runs']
-        if isinstance(listed, list):
-            return max(len(listed), len(run_directories(session)))
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    return len(run_directories(session))
-
-
 def check_session_state(path: Path, *, allow_partial: bool) -> SessionState:
     """Refuse a run or session that ``run-slam`` did not finish, unless allowed.
 
@@ -335,7 +287,7 @@ def check_session_state(path: Path, *, allow_partial: bool) -> SessionState:
     if state != 'complete' and not allow_partial:
         why = 'interrupted, or still running' if state == 'partial' else 'marked failed'
         where = 'lies in' if path != session else 'is'
-        done = sum(_unfinished(r) is None for r in run_directories(session))
+        done = sum(unfinished(r) is None for r in run_directories(session))
         msg = (
             f'{path} {where} a {state} run-slam session ({why}): {done} of '
             f'{runs_listed(session)} runs finished, and their median is not the result; '
@@ -345,37 +297,11 @@ def check_session_state(path: Path, *, allow_partial: bool) -> SessionState:
     return state
 
 
-def _unfinished(run_dir: Path) -> str | None:
-    """Why a run of an unfinished session is not done (None: it is).
-
-    ``run-slam`` writes ``run.json`` when a run ends; a run without one was cut short,
-    and what it left (a trajectory being written) is not a result.
-    """
-    try:
-        report = json.loads((run_dir / 'run.json').read_text(encoding='utf-8'))
-    except (OSError, ValueError):
-        return 'did not finish (no run.json)'
-    if not isinstance(report, dict) or not report.get('ok'):
-        error = report.get('error') if isinstance(report, dict) else None
-        return f'failed ({error or "run.json says so"})'
-    if not (run_dir / CAMERA_TRAJECTORY).is_file():
-        return f'no {CAMERA_TRAJECTORY}'
-    return None
-
-
 def _unfinished_hint(folder: Path) -> str:
     """`` (only unfinished sessions here: ...)`` for a sequence's folder without a result."""
-    names = sorted(p.name for p in folder.glob('*.partial')) + sorted(
-        p.name for p in folder.glob('*.failed')
-    )
-    if not names:
+    if not (names := unfinished_sessions(folder)):
         return ''
     return f' (only unfinished sessions here: {", ".join(names)}; see --allow-partial)'
-
-
-def is_session(path: Path) -> bool:
-    """Whether ``path`` is a ``run-slam`` session (a directory of ``run_NN`` directories)."""
-    return Path(path).is_dir() and bool(run_directories(path))
 
 
 def resolve_estimate(path: Path) -> tuple[Path, Path | None]:
@@ -400,26 +326,6 @@ def resolve_estimate(path: Path) -> tuple[Path, Path | None]:
         raise InputError(msg)
     tracking = path.parent / TRACKING_CSV
     return path, tracking if tracking.is_file() else None
-
-
-def read_ok_fraction(path: Path) -> float:
-    """Share of frames in a ``tracking.csv`` with state OK and tracked points (0..1).
-
-    Raises:
-        InputError: Unreadable file, missing columns, or no frames.
-
-    """
-    try:
-        with Path(path).open(newline='') as f:
-            rows = list(csv.DictReader(f))
-        good = [r['state'] == 'OK' and int(r['tracked_points']) > 0 for r in rows]
-    except (OSError, KeyError, ValueError, TypeError) as err:
-        msg = f'{path}: not a tracking.csv with columns stamp,state,tracked_points ({err!r})'
-        raise InputError(msg) from None
-    if not good:
-        msg = f'{path}: no frames'
-        raise InputError(msg)
-    return float(sum(good)) / len(good)
 
 
 # --- measuring --------------------------------------------------------------------------
@@ -761,7 +667,7 @@ def ate_session(
     done: list[AteResult] = []
     failed: list[tuple[Path, str]] = []
     for run_dir in runs:
-        if state != 'complete' and (why := _unfinished(run_dir)) is not None:
+        if state != 'complete' and (why := unfinished(run_dir)) is not None:
             failed.append((run_dir, why))
             continue
         try:

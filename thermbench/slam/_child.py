@@ -28,9 +28,15 @@ from typing import Any
 import numpy as np
 
 from thermbench.io.tum import trajectory_text
+from thermbench.slam.backend import CHILD_JSON, NEVER_INITIALISED
 from thermbench.slam.frames import list_frames, read_image
-
-NEVER_INITIALISED = 3
+from thermbench.slam.runs import (
+    CAMERA_TRAJECTORY,
+    KEYFRAME_TRAJECTORY,
+    TRACKING_COLUMNS,
+    TRACKING_CSV,
+    is_tracked,
+)
 
 
 def main(job_path: str) -> int:
@@ -49,9 +55,9 @@ def main(job_path: str) -> int:
     state = ''
     maps = 0  # a new map starts when tracking falls back to NOT_INITIALIZED
     poses: list[tuple[int, float, Any]] = []
-    with (run_dir / 'tracking.csv').open('w', newline='') as f:
+    with (run_dir / TRACKING_CSV).open('w', newline='') as f:
         out = csv.writer(f)
-        out.writerow(['stamp', 'state', 'tracked_points', 'ms'])
+        out.writerow(TRACKING_COLUMNS)
         for frame in list_frames(Path(job['sequence']), job['mode']):
             stamp, image_path, depth_path = frame.stamp_s, frame.image, frame.depth
             image = read_image(image_path)
@@ -73,7 +79,7 @@ def main(job_path: str) -> int:
             previous, state = state, str(result.state.name)
             if state == 'NOT_INITIALIZED' and previous not in ('', 'NOT_INITIALIZED'):
                 maps += 1
-            initialised |= state == 'OK' and points > 0
+            initialised |= is_tracked(state, points)
             if state == 'OK' and result.pose_wc is not None:
                 poses.append((maps, stamp, np.asarray(result.pose_wc, np.float64)))
             out.writerow([f'{stamp:.6f}', state, points, f'{ms:.2f}'])
@@ -82,18 +88,18 @@ def main(job_path: str) -> int:
     status: dict[str, Any] = {'frames': rows, 'load_s': load_s, 'initialised': initialised}
     if not initialised:
         # Saving without a single keyframe segfaults ORB-SLAM3: say so instead.
-        (run_dir / 'child.json').write_text(json.dumps(status))
+        (run_dir / CHILD_JSON).write_text(json.dumps(status))
         return NEVER_INITIALISED
     if state == 'NOT_INITIALIZED' and job['mode'] == 'rgbd':
         # The active map is empty: ORB-SLAM3's savers would segfault (module docstring).
-        status['fallback'] = _write_tracking_poses(run_dir / 'CameraTrajectory.txt', poses)
-        (run_dir / 'child.json').write_text(json.dumps(status))
+        status['fallback'] = _write_tracking_poses(run_dir / CAMERA_TRAJECTORY, poses)
+        (run_dir / CHILD_JSON).write_text(json.dumps(status))
         return 0
-    slam.save_keyframe_trajectory_tum(str(run_dir / 'KeyFrameTrajectory.txt'))
+    slam.save_keyframe_trajectory_tum(str(run_dir / KEYFRAME_TRAJECTORY))
     if job['mode'] == 'rgbd':
         # ORB-SLAM3 refuses SaveTrajectoryTUM for monocular runs; keyframes only there.
-        slam.save_trajectory_tum(str(run_dir / 'CameraTrajectory.txt'))
-    (run_dir / 'child.json').write_text(json.dumps(status))
+        slam.save_trajectory_tum(str(run_dir / CAMERA_TRAJECTORY))
+    (run_dir / CHILD_JSON).write_text(json.dumps(status))
     return 0
 
 

@@ -12,15 +12,8 @@ in the run directory, because the examples write ``CameraTrajectory.txt`` and
 threads), the child runs under a guard that leads its own process group
 (``thermbench.slam._guard``) so that a timeout, Ctrl-C or the death of thermbench ends
 everything it started, and the outcome is judged from what is on disk as much as from the
-exit status:
-
-- a non-zero exit or a signal *after* a non-empty ``CameraTrajectory.txt`` was written is
-  a success with a warning: upstream ORB-SLAM3 often crashes in its destructors at
-  shutdown, after saving;
-- a crash before, a clean exit without a trajectory, or a timeout is a ``ThermbenchError``
-  with the last lines of the log;
-- ``mono_tum`` saves only ``KeyFrameTrajectory.txt``; in mono mode that file is taken as
-  the trajectory (with a warning: keyframes are sparser than frames).
+exit status (``thermbench.slam.backend.judge``: a crash after saving is a warning,
+``mono_tum``'s keyframes are the trajectory in mono mode).
 
 Using a real ``rgbd_tum``:
 
@@ -48,30 +41,12 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
-from thermbench.errors import InputError, ThermbenchError
-from thermbench.slam._guard import CANNOT_START, CANNOT_START_LINE
-from thermbench.slam.backend import (
-    CAMERA_TRAJECTORY,
-    KEYFRAME_TRAJECTORY,
-    LOG,
-    Mode,
-    SlamJob,
-    SlamResult,
-)
-from thermbench.slam.process import (
-    LOG_HEADER,
-    Children,
-    describe_exit,
-    has_poses,
-    log_tail,
-    segfaulted,
-)
+from thermbench.errors import InputError
+from thermbench.slam.backend import Launch, Mode, SlamJob, SlamResult, execute
+from thermbench.slam.frames import listing_name
+from thermbench.slam.runs import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY
 
 #: Environment variable naming the executable when none is passed.
 ENV_BIN = 'THERMBENCH_ORBSLAM3_BIN'
@@ -126,7 +101,7 @@ def resolve_executable(executable: Path | None = None) -> Path:
 def _check_inputs(job: SlamJob) -> list[Path]:
     """The job's input paths made absolute (the child runs elsewhere), checked to exist."""
     sequence = job.sequence.resolve()
-    listing = sequence / ('associations.txt' if job.mode == 'rgbd' else 'rgb.txt')
+    listing = sequence / listing_name(job.mode)
     for what, path in (
         ('vocabulary', job.vocabulary),
         ('settings', job.settings),
@@ -146,16 +121,6 @@ def _check_inputs(job: SlamJob) -> list[Path]:
             raise InputError(msg)
     args = [job.vocabulary.resolve(), job.settings.resolve(), sequence]
     return [*args, listing] if job.mode == 'rgbd' else args
-
-
-def _cannot_start(log: Path) -> str | None:
-    """Why the guard could not start the executable, from its line in the log."""
-    try:
-        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
-    except OSError:
-        return None
-    found = next((line for line in lines if line.startswith(CANNOT_START_LINE)), None)
-    return found.split(': ', 1)[-1] if found else None
 
 
 class BinaryBackend:
@@ -194,86 +159,19 @@ class BinaryBackend:
         """Run the example on ``job`` in ``job.run_dir``; see the module doc for outcomes.
 
         Raises:
-            InputError: The executable or an input is missing, or the executable is the
-                upstream example of the other mode.
-            ThermbenchError: Timeout, a crash before a trajectory was saved, or a clean
-                exit without one; the message ends with the log's last lines.
+            InputError: The executable or an input is missing, the executable is the
+                upstream example of the other mode, or it cannot be started.
+            ThermbenchError: The run failed (``thermbench.slam.backend.judge``).
 
         """
         exe = self.executable_for(job.mode)
-        argv = [str(exe), *map(str, _check_inputs(job))]
-        log = job.run_dir / LOG
-        started = time.perf_counter()
-        with log.open('wb') as out:
-            out.write(f'{LOG_HEADER}cd {job.run_dir.resolve()} && {" ".join(argv)}\n'.encode())
-            out.flush()
-            children = job.children or Children()
-            # Under the guard: whatever the executable starts (an X server under xvfb-run)
-            # ends with it, even when thermbench is killed.
-            proc = children.spawn(
-                [sys.executable, '-m', 'thermbench.slam._guard', *argv],
-                out=out,
-                cwd=job.run_dir,
-                death_signal=signal.SIGTERM,
-            )
-            try:
-                returncode = children.wait(proc, job.timeout_s)
-            except subprocess.TimeoutExpired:
-                msg = (
-                    f'ORB-SLAM3 ({exe.name}) did not finish within {job.timeout_s:g} s and was '
-                    f'stopped; log {log}: {log_tail(log)}'
-                )
-                raise ThermbenchError(msg) from None
-        wall_s = time.perf_counter() - started
-        if returncode == CANNOT_START and (why := _cannot_start(log)):
-            # e.g. a script whose interpreter does not exist
-            msg = f'cannot start {exe}: {why}; {_HOW_TO_FIX}'
-            raise InputError(msg)
-        return self._judge(job, exe, returncode, wall_s)
-
-    @staticmethod
-    def _judge(job: SlamJob, exe: Path, returncode: int, wall_s: float) -> SlamResult:
-        """The result from the exit status and the trajectories on disk."""
-        log = job.run_dir / LOG
-        camera = job.run_dir / CAMERA_TRAJECTORY
-        keyframes = job.run_dir / KEYFRAME_TRAJECTORY
-        trajectory = camera if has_poses(camera) else None
-        keyframe_file = keyframes if has_poses(keyframes) else None
-        warnings: list[str] = []
-        if trajectory is None and job.mode == 'mono' and keyframe_file is not None:
-            trajectory = keyframe_file
-            warnings.append(
-                f'{exe.name} saved only {KEYFRAME_TRAJECTORY} (as upstream mono_tum does); '
-                'the trajectory is the keyframes, sparser than the frames'
-            )
-        how = describe_exit(returncode)
-        if trajectory is None:
-            if returncode == 0:
-                msg = (
-                    f'ORB-SLAM3 ({exe.name}) exited cleanly but wrote no {CAMERA_TRAJECTORY} '
-                    f'in {job.run_dir}; log {log}: {log_tail(log)}'
-                )
-            else:
-                hint = (
-                    ' (ORB-SLAM3 crashes saving a trajectory when tracking never initialised)'
-                    if segfaulted(returncode)
-                    else ''
-                )
-                msg = (
-                    f'ORB-SLAM3 ({exe.name}) failed with {how} before writing a trajectory'
-                    f'{hint}; log {log}: {log_tail(log)}'
-                )
-            raise ThermbenchError(msg)
-        if returncode != 0:
-            warnings.append(
-                f'ORB-SLAM3 ({exe.name}) ended with {how} after saving the trajectory '
-                '(a known upstream crash at shutdown); the trajectory is kept'
-            )
-        return SlamResult(
-            trajectory=trajectory,
-            keyframes=keyframe_file,
-            log=log,
-            returncode=returncode,
-            wall_s=wall_s,
-            warnings=warnings,
+        # Under the guard: whatever the executable starts (an X server under xvfb-run)
+        # ends with it, even when thermbench is killed.
+        launch = Launch(
+            [str(exe), *map(str, _check_inputs(job))],
+            name=f'ORB-SLAM3 ({exe.name})',
+            cwd=job.run_dir,
+            guard=True,
+            remedy=_HOW_TO_FIX,
         )
+        return execute(job, launch)

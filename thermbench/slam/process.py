@@ -1,7 +1,9 @@
 """Running ORB-SLAM3 as a child process: its log, its exit, its process group, its end.
 
 Shared by the backends (``embedded`` runs a Python child around the wheel, ``binary`` a
-user's executable); what a run means is theirs to judge.
+user's executable), which only say what to start: ``supervise`` starts it, waits for it
+within the timeout, ends its group and keeps its output in the log; what the run means is
+``thermbench.slam.backend.judge``'s to say.
 
 Every child is started through a ``Children`` registry, in its own process group, and
 dies with its parent: on Linux the kernel signals it when the thread that started it
@@ -19,13 +21,17 @@ import contextlib
 import ctypes
 import ctypes.util
 import os
+import shlex
 import signal
 import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, TYPE_CHECKING
+
+from thermbench.slam._guard import CANNOT_START, CANNOT_START_LINE
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -239,3 +245,87 @@ class Children:
         for proc in live:
             with contextlib.suppress(ProcessLookupError, PermissionError):
                 os.killpg(proc.pid, signal.SIGKILL)
+
+
+@dataclass(frozen=True)
+class Ended:
+    """How a supervised child ended.
+
+    Attributes:
+        returncode: Its exit status (negative: the signal); None when it ran past the
+            timeout and its group was ended.
+        wall_s: Wall time from start to end.
+        log: Where its stdout and stderr went.
+        cannot_start: Why the guard could not start the command (``guard`` only), else None.
+
+    """
+
+    returncode: int | None
+    wall_s: float
+    log: Path
+    cannot_start: str | None = None
+
+
+def supervise(
+    argv: Sequence[str],
+    *,
+    log: Path,
+    timeout_s: float | None,
+    children: Children | None = None,
+    cwd: Path | None = None,
+    env: Mapping[str, str] | None = None,
+    guard: bool = False,
+) -> Ended:
+    """Run ``argv`` to its end in its own process group, its output to ``log``.
+
+    The log's first line is the command (``LOG_HEADER``), to repeat it by hand. Whatever
+    is left of the group when the command ends, times out or fails is ended.
+
+    Args:
+        argv: The command.
+        log: The file for its stdout and stderr (created or replaced).
+        timeout_s: End it after this long (None: no limit).
+        children: The registry to start it through, so that the caller can cancel it;
+            None: one of its own.
+        cwd: Its working directory (None: this process's).
+        env: Its environment (None: this process's).
+        guard: Run it under ``thermbench.slam._guard``, which leads the group and ends it
+            when thermbench dies: for a user's executable, which may start others.
+
+    Raises:
+        Cancelled: The registry was cancelled, before or while it ran.
+        OSError: The log cannot be written, or the command (the guard) cannot be started.
+
+    """
+    where = (Path(cwd) if cwd is not None else Path.cwd()).resolve()
+    header = f'{LOG_HEADER}cd {shlex.quote(str(where))} && {shlex.join(argv)}\n'
+    command = [sys.executable, '-m', 'thermbench.slam._guard', *argv] if guard else list(argv)
+    children = children or Children()
+    started = time.perf_counter()
+    with log.open('wb') as out:
+        out.write(os.fsencode(header))
+        out.flush()
+        proc = children.spawn(
+            command,
+            out=out,
+            cwd=cwd,
+            env=env,
+            # The guard ends its group itself when it gets SIGTERM.
+            death_signal=signal.SIGTERM if guard else signal.SIGKILL,
+        )
+        try:
+            code: int | None = children.wait(proc, timeout_s)
+        except subprocess.TimeoutExpired:
+            code = None
+    why = _cannot_start(log) if guard and code == CANNOT_START else None
+    return Ended(code, time.perf_counter() - started, log, why)
+
+
+def _cannot_start(log: Path) -> str | None:
+    """Why the guard could not start its command, from its line in the log."""
+    try:
+        lines = log.read_text(encoding='utf-8', errors='replace').splitlines()
+    except OSError:
+        return None
+    found = next((line for line in lines if line.startswith(CANNOT_START_LINE)), None)
+    return found.split(': ', 1)[-1] if found else None

@@ -11,22 +11,21 @@ so one run proves little) and leaves, KISS-ICP style::
                                          KeyFrameTrajectory.txt, tracking.csv, orbslam3.log,
                                          run.json
 
-A session is written as ``<timestamp>.partial`` and renamed when done; one whose runs all
+The layout, and how ``ate`` finds and reads it, are ``thermbench.slam.runs``'s. A
+session is written as ``<timestamp>.partial`` and renamed when done; one whose runs all
 failed, or that was interrupted (Ctrl-C, SIGTERM: every ORB-SLAM3 child is ended first), is
 renamed ``<timestamp>.failed`` and kept, logs and all, for a look. A run is done only when
-its trajectory parses. Input problems (sequence, frames, settings, vocabulary, executable,
-options, an output that overlaps the input or cannot be written) are found before any run
-starts and leave no session behind.
+its trajectory parses (``thermbench.slam.backend.judge``). Input problems (sequence,
+frames, settings, vocabulary, executable, options, an output that overlaps the input or
+cannot be written) are found before any run starts and leave no session behind.
 
 Tracking is counted honestly: a frame is tracked only if ORB-SLAM3 says OK *and* it has
-map points behind it (it says OK on frames with none), RECENTLY_LOST frames are counted
+map points behind it (``thermbench.slam.runs.is_tracked``), RECENTLY_LOST frames are counted
 apart (their poses are in the trajectory), and lost segments and new maps are listed.
 """
 
 from __future__ import annotations
 
-import csv
-import errno
 import hashlib
 import json
 import logging
@@ -49,44 +48,17 @@ from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.io.paths import check_output_apart
 from thermbench.io.tum import read_trajectory
-from thermbench.slam.backend import (
-    KEYFRAME_TRAJECTORY,
-    SESSION_JSON,
-    Backend,
-    Mode,
-    SlamJob,
-    SlamResult,
-)
+from thermbench.slam import runs as layout
+from thermbench.slam.backend import Backend, Mode, SlamJob, SlamResult
 from thermbench.slam.frames import check_frames, list_frames, listing_name
 from thermbench.slam.process import Cancelled, Children
+from thermbench.slam.runs import Tracking
 from thermbench.slam.settings import apply_overrides, parse_settings, validate_settings
 from thermbench.slam.vocabulary import check_vocabulary, default_vocabulary
 
 log = logging.getLogger(__name__)
 
 BackendName = Literal['embedded', 'binary']
-
-
-@dataclass
-class Tracking:
-    """What the per-frame log of one run says."""
-
-    frames: int = 0
-    tracked_ok: int = 0
-    ok_without_points: int = 0
-    recently_lost: int = 0
-    not_initialised: int = 0
-    lost_segments: list[tuple[float, float]] = field(default_factory=list)
-    maps: int = 0
-    keyframes: int = 0
-    ms_median: float | None = None
-    ms_p95: float | None = None
-    ms_max: float | None = None
-
-    @property
-    def ok_fraction(self) -> float:
-        """Share of frames tracked with map points behind them."""
-        return self.tracked_ok / self.frames if self.frames else 0.0
 
 
 @dataclass
@@ -195,64 +167,29 @@ def tally_tracking(run_dir: Path) -> Tracking | None:
     """Counts from a run's ``tracking.csv``, which gains its keyframe column here.
 
     None where the backend wrote no per-frame log (a binary cannot).
+
+    Raises:
+        InputError: ``tracking.csv`` (cut short by a dying child) or
+            ``KeyFrameTrajectory.txt`` does not parse; the message names the file.
+        OSError: ``tracking.csv`` cannot be rewritten.
+
     """
-    path = run_dir / 'tracking.csv'
+    path = run_dir / layout.TRACKING_CSV
     if not path.is_file():
         return None
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
-    keyframe_stamps = set()
-    kf = run_dir / KEYFRAME_TRAJECTORY
-    if kf.is_file():
-        keyframe_stamps = {
-            f'{float(line.split()[0]):.6f}'
-            for line in kf.read_text().splitlines()
-            if line.strip() and not line.startswith('#')
-        }
-    tr = Tracking(frames=len(rows), keyframes=len(keyframe_stamps))
-    initialised = False
-    lost_from: float | None = None
-    for row in rows:
-        stamp, state, points = float(row['stamp']), row['state'], int(row['tracked_points'])
-        good = state == 'OK' and points > 0
-        tr.tracked_ok += good
-        tr.ok_without_points += state == 'OK' and points == 0
-        tr.recently_lost += state == 'RECENTLY_LOST'
-        tr.not_initialised += state in {'NOT_INITIALIZED', 'NO_IMAGES_YET', 'SYSTEM_NOT_READY'}
-        if good and not initialised:
-            initialised = True
-            tr.maps += 1
-        elif initialised and state == 'NOT_INITIALIZED' and lost_from is None:
-            tr.maps += 1  # ORB-SLAM3's Atlas starts a new map after losing track
-        if initialised and not good and lost_from is None:
-            lost_from = stamp
-        elif good and lost_from is not None:
-            tr.lost_segments.append((lost_from, stamp))
-            lost_from = None
-    if lost_from is not None and rows:
-        tr.lost_segments.append((lost_from, float(rows[-1]['stamp'])))
-    ms = np.array([float(r['ms']) for r in rows if r.get('ms')])
-    if ms.size:
-        tr.ms_median, tr.ms_p95, tr.ms_max = (
-            float(np.median(ms)),
-            float(np.percentile(ms, 95)),
-            float(ms.max()),
-        )
-    # Mark keyframes in the per-frame log too.
-    with path.open('w', newline='') as f:
-        out = csv.writer(f)
-        out.writerow(['stamp', 'state', 'tracked_points', 'ms', 'keyframe'])
-        for row in rows:
-            out.writerow(
-                [
-                    row['stamp'],
-                    row['state'],
-                    row['tracked_points'],
-                    row['ms'],
-                    int(row['stamp'] in keyframe_stamps),
-                ]
-            )
-    return tr
+    try:
+        frames = layout.read_tracking(path)
+    except InputError:
+        msg = f'{path.name} is cut short'
+        raise InputError(msg) from None
+    keyframes = run_dir / layout.KEYFRAME_TRAJECTORY
+    try:
+        stamps = read_trajectory(keyframes)[0].tolist() if keyframes.is_file() else []
+    except InputError:
+        msg = f'{keyframes.name} does not parse'
+        raise InputError(msg) from None
+    layout.mark_keyframes(path, frames, stamps)
+    return layout.tally(frames, stamps)
 
 
 def _versions(backend: str) -> dict[str, str]:
@@ -316,17 +253,7 @@ def run_slam(
             session renamed ``.failed``.
 
     """
-    if runs < 1 or jobs < 1:
-        msg = f'--runs and --jobs must be 1 or more, got {runs} and {jobs}'
-        raise InputError(msg)
-    if mode not in ('rgbd', 'mono'):
-        msg = f'--mode {mode!r}: choose rgbd or mono'
-        raise InputError(msg)
-    if timeout_s is not None and not timeout_s > 0:  # NaN too
-        msg = f'--timeout must be more than 0 seconds, got {timeout_s:g}'
-        raise InputError(msg)
-    if timeout_s is not None and math.isinf(timeout_s):
-        timeout_s = None
+    timeout_s = _check_options(runs=runs, jobs=jobs, mode=mode, timeout_s=timeout_s)
     size = check_sequence(sequence, mode)
     text = resolve_settings(sequence, settings, overrides or [], image_size=size, mode=mode)
     vocab = resolve_vocabulary(vocabulary)
@@ -339,14 +266,14 @@ def run_slam(
         _check_utf8(vocab, what='--vocab')
         _check_utf8(out_root.resolve(), what='--out')
 
-    partial, final, made = _new_session(parent)
+    partial, final, made = layout.new_session(parent)
     try:
-        settings_path = partial / 'settings.yaml'
-        _write(settings_path, text)
+        settings_path = partial / layout.SETTINGS_YAML
+        layout.write_text(settings_path, text)
         # What was asked for, before any run starts: an interrupted session has no
         # summary, and `ate --allow-partial` still says how many runs of how many it has.
         plan = {'sequence': str(sequence), 'backend': impl.name, 'mode': mode, 'runs': runs}
-        _write(partial / SESSION_JSON, json.dumps(plan, indent=2))
+        layout.write_text(partial / layout.SESSION_JSON, json.dumps(plan, indent=2))
         context = _Session(
             sequence=sequence,
             partial=partial,
@@ -357,11 +284,14 @@ def run_slam(
             timeout_s=timeout_s,
             backend=impl,
         )
-        reports = _run_all(context, runs=runs, jobs=jobs)
         session = SessionReport(
-            session_dir=final, sequence=str(sequence), backend=impl.name, runs=reports
+            session_dir=final,
+            sequence=str(sequence),
+            backend=impl.name,
+            runs=_run_all(context, runs=runs, jobs=jobs),
         )
-        _write(partial / 'summary.json', json.dumps(_summary(session), indent=2, default=str))
+        summary = json.dumps(_summary(session), indent=2, default=str)
+        layout.write_text(partial / layout.SUMMARY_JSON, summary)
     except InputError:
         # An output that cannot be written, or an input a run found bad: nothing worth
         # keeping, and a full disk gets its space back.
@@ -371,12 +301,47 @@ def run_slam(
                 folder.rmdir()  # only if empty: another run may have used it meanwhile
         raise
     except BaseException:
-        _set_aside(partial, final)
+        layout.set_aside(partial, final)
         raise
+    _publish(session, partial)
+    return session
+
+
+def _check_options(*, runs: int, jobs: int, mode: str, timeout_s: float | None) -> float | None:
+    """The timeout to run with (None: none), after checking the options.
+
+    Raises:
+        InputError: Fewer than one run or job, an unknown mode, a timeout not above 0.
+
+    """
+    if runs < 1 or jobs < 1:
+        msg = f'--runs and --jobs must be 1 or more, got {runs} and {jobs}'
+        raise InputError(msg)
+    if mode not in ('rgbd', 'mono'):
+        msg = f'--mode {mode!r}: choose rgbd or mono'
+        raise InputError(msg)
+    if timeout_s is not None and not timeout_s > 0:  # NaN too
+        msg = f'--timeout must be more than 0 seconds, got {timeout_s:g}'
+        raise InputError(msg)
+    return None if timeout_s is None or math.isinf(timeout_s) else timeout_s
+
+
+def _publish(session: SessionReport, partial: Path) -> None:
+    """Rename a session with a run that worked to its final name and point ``latest`` at it.
+
+    Raises:
+        ThermbenchError: No run worked (the session is set aside as ``.failed``).
+        InputError: It cannot be renamed.
+
+    """
+    final = session.session_dir
     if not session.succeeded:
-        failed = _set_aside(partial, final)
-        first = reports[0].error or 'unknown failure'
-        msg = f'{first.replace(str(final), str(failed))} (all {runs} run(s) failed; see {failed})'
+        failed = layout.set_aside(partial, final)
+        first = session.runs[0].error or 'unknown failure'
+        msg = (
+            f'{first.replace(str(final), str(failed))} (all {len(session.runs)} run(s) failed; '
+            f'see {failed})'
+        )
         raise ThermbenchError(msg)
     try:
         partial.rename(final)
@@ -385,25 +350,11 @@ def run_slam(
             f'cannot publish the session {final} ({err.strerror or err}); its runs are in {partial}'
         )
         raise InputError(msg) from None
-    _point_latest(parent, final)
-    return session
+    layout.point_latest(final.parent, final)
 
 
 #: Below this much free space, a failed run is put down to the disk, not to ORB-SLAM3.
 _DISK_FULL_BYTES = 1 << 20
-
-
-def _write_error(path: Path, err: OSError) -> InputError:
-    remedy = 'free some space or ' if err.errno in (errno.ENOSPC, errno.EDQUOT) else ''
-    msg = f'cannot write {path} ({err.strerror or err}); {remedy}choose another --out'
-    return InputError(msg)
-
-
-def _write(path: Path, text: str) -> None:
-    try:
-        path.write_text(text, encoding='utf-8')
-    except OSError as err:
-        raise _write_error(path, err) from None
 
 
 def _check_utf8(path: Path, *, what: str) -> None:
@@ -415,47 +366,6 @@ def _check_utf8(path: Path, *, what: str) -> None:
             'paths; rename it or use --backend binary'
         )
         raise InputError(msg) from None
-
-
-def _new_session(parent: Path) -> tuple[Path, Path, list[Path]]:
-    """A new, empty ``<timestamp>.partial`` under ``parent``, the name it will get, and the
-    folders above it that were made for it (to remove if the session is given up).
-
-    Raises:
-        InputError: ``parent`` cannot be written.
-
-    """
-    stamp = time.strftime('%Y%m%d-%H%M%S')
-    made = [p for p in (parent, *parent.parents) if not p.exists()]
-    for suffix in range(1, 1000):
-        final = parent / (stamp if suffix == 1 else f'{stamp}-{suffix}')
-        taken = [final.with_name(final.name + s) for s in ('', '.partial', '.failed')]
-        if any(p.exists() or p.is_symlink() for p in taken):
-            continue
-        try:
-            parent.mkdir(parents=True, exist_ok=True)
-            taken[1].mkdir()
-        except FileExistsError:
-            continue  # another run-slam took this name in the same second
-        except OSError as err:
-            msg = (
-                f'cannot create a session under {parent} ({err.strerror or err}); choose '
-                'another --out'
-            )
-            raise InputError(msg) from None
-        return taken[1], final, made
-    msg = f'{parent} holds 999 sessions started at {stamp}; choose another --out'
-    raise InputError(msg)
-
-
-def _set_aside(partial: Path, final: Path) -> Path:
-    """Rename a session that did not finish ``<timestamp>.failed`` (or leave it partial)."""
-    failed = final.with_name(final.name + '.failed')
-    try:
-        partial.rename(failed)
-    except OSError:
-        return partial
-    return failed
 
 
 @dataclass(frozen=True)
@@ -518,11 +428,11 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
     """
     if children.cancelled.is_set():
         raise Cancelled
-    run_dir = session.partial / f'run_{index:02d}'
+    run_dir = session.partial / layout.run_dir_name(index)
     try:
         run_dir.mkdir()
     except OSError as err:
-        raise _write_error(run_dir, err) from None
+        raise layout.write_error(run_dir, err) from None
     job = SlamJob(
         sequence=session.sequence,
         settings=session.settings,
@@ -537,7 +447,6 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
     result: SlamResult | None = None
     try:
         result = session.backend.run(job)
-        _check_trajectory(result)
         report.ok = True
         report.warnings = result.warnings
     except (Cancelled, InputError):
@@ -545,7 +454,7 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
     except ThermbenchError as err:
         report.error = str(err).replace(str(session.partial), str(session.final))
     except OSError as err:
-        raise _write_error(Path(err.filename or run_dir), err) from None
+        raise layout.write_error(Path(err.filename or run_dir), err) from None
     if children.cancelled.is_set():
         raise Cancelled
     if not report.ok:
@@ -554,12 +463,12 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
     try:
         report.tracking = tally_tracking(run_dir)
     except OSError as err:
-        raise _write_error(run_dir / 'tracking.csv', err) from None
-    except (ValueError, KeyError, TypeError):  # a child that died mid-line
-        report.warnings.append(f'{run_dir.name}/tracking.csv is cut short; no per-frame counts')
+        raise layout.write_error(run_dir / layout.TRACKING_CSV, err) from None
+    except InputError as err:  # a child that died mid-line
+        report.warnings.append(f'{run_dir.name}/{err}; no per-frame counts')
     vocab = session.vocabulary
-    _write(
-        run_dir / 'run.json',
+    layout.write_text(
+        run_dir / layout.RUN_JSON,
         json.dumps(
             {
                 'backend': session.backend.name,
@@ -576,27 +485,6 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport:
         ),
     )
     return report
-
-
-def _check_trajectory(result: SlamResult) -> None:
-    """A run is done only when its trajectory parses and holds a pose.
-
-    Raises:
-        ThermbenchError: The trajectory is missing, malformed or empty (a failed run).
-
-    """
-    path = result.trajectory
-    if path is None:
-        msg = 'ORB-SLAM3 wrote no trajectory'
-        raise ThermbenchError(msg)
-    try:
-        stamps, _ = read_trajectory(path)
-    except InputError as err:
-        msg = f'ORB-SLAM3 wrote a trajectory that does not parse: {err}'
-        raise ThermbenchError(msg) from None
-    if not len(stamps):
-        msg = f'ORB-SLAM3 wrote a trajectory without poses: {path}'
-        raise ThermbenchError(msg)
 
 
 def _check_disk(run_dir: Path) -> None:
@@ -637,18 +525,3 @@ def _summary(session: SessionReport) -> dict[str, Any]:
         'succeeded': len(session.succeeded),
         **spread,
     }
-
-
-def _point_latest(parent: Path, final: Path) -> None:
-    link = parent / 'latest'
-    tmp = parent / '.latest.tmp'
-    try:
-        if tmp.is_symlink() or tmp.exists():
-            tmp.unlink()
-        tmp.symlink_to(final.name)
-        tmp.replace(link)
-    except OSError:
-        # No symlinks here (some file systems): a text file says where the latest is.
-        if link.is_dir() and not link.is_symlink():
-            shutil.rmtree(link)
-        _write(link.with_suffix('.txt'), final.name + '\n')

@@ -47,6 +47,7 @@ import numpy as np
 import numpy.typing as npt
 
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.slam.frames import list_frames, listing_name
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
@@ -470,15 +471,9 @@ def default_vocabulary() -> Path:
 
 def _sequence_images(sequence: Path) -> list[Path]:
     """A TUM sequence's colour images: those ``rgb.txt`` lists, else all of ``rgb/``."""
-    listing = sequence / 'rgb.txt'
-    if not listing.is_file():
+    if not (sequence / listing_name('mono')).is_file():
         return _folder_images(sequence / 'rgb')
-    images = []
-    for line in listing.read_text(encoding='utf-8', errors='replace').splitlines():
-        fields = line.split()
-        if len(fields) >= 2 and not line.lstrip().startswith('#'):
-            images.append(sequence / fields[1])
-    return images
+    return [frame.image for frame in list_frames(sequence, 'mono')]
 
 
 def _folder_images(folder: Path) -> list[Path]:

@@ -1,0 +1,394 @@
+"""Where ``run-slam`` puts things, and what its files say: one layout for writer and readers.
+
+``run-slam`` (``thermbench.slam.run``) writes, and ``thermbench.evaluation`` reads::
+
+    OUT/<sequence>/<timestamp>/          a session; ``<timestamp>.partial`` while it runs,
+                                         ``<timestamp>.failed`` when set aside
+        settings.yaml session.json       the settings used; the plan (runs planned), first
+        summary.json                     every run's counts, written when all have ended
+        run_01/ ...                      ``run_NN``: CameraTrajectory.txt,
+                                         KeyFrameTrajectory.txt, tracking.csv,
+                                         orbslam3.log, run.json (written when the run ends)
+    OUT/<sequence>/latest                a link to the last complete session, or
+    OUT/<sequence>/latest.txt            its name, where the file system has no links
+
+``tracking.csv`` has a row per frame (``stamp,state,tracked_points,ms``, then
+``keyframe`` once ``mark_keyframes`` ran) and the one rule for a tracked frame,
+``is_tracked``: ORB-SLAM3 says OK *and* map points back the pose (it says OK on frames
+with none).
+
+Deliberately not here: running ORB-SLAM3 (``thermbench.slam.backend``), choosing what a
+session runs (``thermbench.slam.run``), and measuring trajectories
+(``thermbench.evaluation``).
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import json
+import re
+import shutil
+import time
+from contextlib import suppress
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from thermbench.errors import InputError
+
+if TYPE_CHECKING:
+    from collections.abc import Collection, Sequence
+
+SessionState = Literal['complete', 'partial', 'failed']
+
+#: File names in a run directory (ORB-SLAM3's own names for the trajectories).
+CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
+KEYFRAME_TRAJECTORY = 'KeyFrameTrajectory.txt'
+TRACKING_CSV = 'tracking.csv'
+LOG = 'orbslam3.log'
+#: What a run was (backend, versions, vocabulary hash) and how it ended; written last.
+RUN_JSON = 'run.json'
+#: File names in a session directory.
+SETTINGS_YAML = 'settings.yaml'
+#: A session's plan (sequence, backend, mode, runs), written before its first run.
+SESSION_JSON = 'session.json'
+SUMMARY_JSON = 'summary.json'
+#: In a sequence's folder: the last complete session (a link), or its name (a text file).
+LATEST = 'latest'
+LATEST_TXT = 'latest.txt'
+#: Columns of ``tracking.csv`` as the embedded child writes them.
+TRACKING_COLUMNS = ('stamp', 'state', 'tracked_points', 'ms')
+
+_RUN_DIR = re.compile(r'run_\d+')
+_UNFINISHED: tuple[SessionState, ...] = ('partial', 'failed')
+
+
+# --- the layout -------------------------------------------------------------------------
+
+
+def run_dir_name(index: int) -> str:
+    """``run_01`` for the first run of a session."""
+    return f'run_{index:02d}'
+
+
+def is_run_dir(path: Path) -> bool:
+    """Whether ``path`` is named as a run directory (``run_NN``)."""
+    return bool(_RUN_DIR.fullmatch(Path(path).name))
+
+
+def latest(folder: Path) -> Path | None:
+    """The session ``folder/latest`` names (the link itself, not its target), if any."""
+    link = Path(folder) / LATEST
+    if link.is_dir():
+        return link
+    with suppress(OSError, UnicodeDecodeError):
+        if name := (Path(folder) / LATEST_TXT).read_text(encoding='utf-8').strip():
+            return Path(folder) / name
+    return None
+
+
+def run_directories(session: Path) -> list[Path]:
+    """The ``run_NN`` directories of a session (or of ``OUT/<sequence>``'s latest)."""
+    session = Path(session)
+    runs = sorted(p for p in session.iterdir() if p.is_dir() and is_run_dir(p))
+    if not runs and (target := latest(session)) is not None and target.is_dir():
+        return run_directories(target)
+    return runs
+
+
+def is_session(path: Path) -> bool:
+    """Whether ``path`` is a ``run-slam`` session (a directory of ``run_NN`` directories)."""
+    return Path(path).is_dir() and bool(run_directories(path))
+
+
+def session_state(path: Path) -> tuple[SessionState, Path]:
+    """Whether a session (or the session holding a run directory) is complete, and which.
+
+    A session is written as ``<ts>.partial`` and renamed ``<ts>`` when it is done, or
+    ``<ts>.failed`` when no run succeeded: a ``.partial`` session is one that was
+    interrupted, or is still running.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        return 'complete', path
+    session = path.parent if is_run_dir(path) else path
+    if not is_run_dir(path) and not any(p.is_dir() and is_run_dir(p) for p in path.iterdir()):
+        target = latest(session)
+        if target is not None and target.exists():
+            session = target.resolve()
+    for suffix in _UNFINISHED:
+        if session.name.endswith(f'.{suffix}'):
+            return suffix, session
+    return 'complete', session
+
+
+def unfinished_sessions(folder: Path) -> list[str]:
+    """The names of a sequence folder's ``.partial``, then ``.failed``, sessions."""
+    return [name for s in _UNFINISHED for name in sorted(p.name for p in folder.glob(f'*.{s}'))]
+
+
+def runs_listed(session: Path) -> int:
+    """How many runs a session was to hold.
+
+    ``session.json``'s plan (written before the first run), else ``summary.json``'s list,
+    else the run directories.
+    """
+    found = len(run_directories(session))
+    with suppress(OSError, ValueError, KeyError, TypeError):
+        planned = json.loads((Path(session) / SESSION_JSON).read_text(encoding='utf-8'))['runs']
+        if isinstance(planned, int) and planned > 0:
+            return max(planned, found)
+    with suppress(OSError, ValueError, KeyError, TypeError):
+        listed = json.loads((Path(session) / SUMMARY_JSON).read_text(encoding='utf-8'))['runs']
+        if isinstance(listed, list):
+            return max(len(listed), found)
+    return found
+
+
+def unfinished(run_dir: Path) -> str | None:
+    """Why a run is not done (None: it is).
+
+    ``run.json`` is written when a run ends; a run without one was cut short, and what it
+    left (a trajectory being written) is not a result.
+    """
+    try:
+        report = json.loads((run_dir / RUN_JSON).read_text(encoding='utf-8'))
+    except (OSError, ValueError):
+        return f'did not finish (no {RUN_JSON})'
+    if not isinstance(report, dict) or not report.get('ok'):
+        error = report.get('error') if isinstance(report, dict) else None
+        return f'failed ({error or f"{RUN_JSON} says so"})'
+    if not (run_dir / CAMERA_TRAJECTORY).is_file():
+        return f'no {CAMERA_TRAJECTORY}'
+    return None
+
+
+# --- writing a session ------------------------------------------------------------------
+
+
+def write_error(path: Path, err: OSError) -> InputError:
+    """The one-line error for an output ``run-slam`` cannot write (exit 2)."""
+    remedy = 'free some space or ' if err.errno in (errno.ENOSPC, errno.EDQUOT) else ''
+    msg = f'cannot write {path} ({err.strerror or err}); {remedy}choose another --out'
+    return InputError(msg)
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path``.
+
+    Raises:
+        InputError: It cannot be written (``write_error``).
+
+    """
+    try:
+        path.write_text(text, encoding='utf-8')
+    except OSError as err:
+        raise write_error(path, err) from None
+
+
+def new_session(parent: Path) -> tuple[Path, Path, list[Path]]:
+    """A new, empty ``<timestamp>.partial`` under ``parent``, the name it will get, and the
+    folders above it that were made for it (to remove if the session is given up).
+
+    Raises:
+        InputError: ``parent`` cannot be written.
+
+    """
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    made = [p for p in (parent, *parent.parents) if not p.exists()]
+    for suffix in range(1, 1000):
+        final = parent / (stamp if suffix == 1 else f'{stamp}-{suffix}')
+        taken = [final.with_name(final.name + s) for s in ('', '.partial', '.failed')]
+        if any(p.exists() or p.is_symlink() for p in taken):
+            continue
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            taken[1].mkdir()
+        except FileExistsError:
+            continue  # another run-slam took this name in the same second
+        except OSError as err:
+            msg = (
+                f'cannot create a session under {parent} ({err.strerror or err}); choose '
+                'another --out'
+            )
+            raise InputError(msg) from None
+        return taken[1], final, made
+    msg = f'{parent} holds 999 sessions started at {stamp}; choose another --out'
+    raise InputError(msg)
+
+
+def set_aside(partial: Path, final: Path) -> Path:
+    """Rename a session that did not finish ``<timestamp>.failed`` (or leave it partial)."""
+    failed = final.with_name(final.name + '.failed')
+    try:
+        partial.rename(failed)
+    except OSError:
+        return partial
+    return failed
+
+
+def point_latest(parent: Path, final: Path) -> None:
+    """Make ``parent/latest`` name the session ``final`` (a link, else ``latest.txt``).
+
+    Raises:
+        InputError: Neither can be written.
+
+    """
+    link = parent / LATEST
+    tmp = parent / '.latest.tmp'
+    try:
+        if tmp.is_symlink() or tmp.exists():
+            tmp.unlink()
+        tmp.symlink_to(final.name)
+        tmp.replace(link)
+    except OSError:
+        # No symlinks here (some file systems): a text file says where the latest is.
+        if link.is_dir() and not link.is_symlink():
+            shutil.rmtree(link)
+        write_text(parent / LATEST_TXT, final.name + '\n')
+
+
+# --- tracking.csv -----------------------------------------------------------------------
+
+
+def is_tracked(state: str, tracked_points: int) -> bool:
+    """The tracked rule: ORB-SLAM3 says OK and map points back the pose."""
+    return state == 'OK' and tracked_points > 0
+
+
+@dataclass(frozen=True)
+class FrameState:
+    """One row of ``tracking.csv``: what ORB-SLAM3 said about a frame."""
+
+    stamp_s: float
+    state: str
+    tracked_points: int
+    ms: float | None
+
+    @property
+    def tracked(self) -> bool:
+        """Tracked by ``is_tracked``'s rule."""
+        return is_tracked(self.state, self.tracked_points)
+
+
+@dataclass
+class Tracking:
+    """What the per-frame log of one run says."""
+
+    frames: int = 0
+    tracked_ok: int = 0
+    ok_without_points: int = 0
+    recently_lost: int = 0
+    not_initialised: int = 0
+    lost_segments: list[tuple[float, float]] = field(default_factory=list)
+    maps: int = 0
+    keyframes: int = 0
+    ms_median: float | None = None
+    ms_p95: float | None = None
+    ms_max: float | None = None
+
+    @property
+    def ok_fraction(self) -> float:
+        """Share of frames tracked with map points behind them."""
+        return self.tracked_ok / self.frames if self.frames else 0.0
+
+
+def read_tracking(path: Path) -> list[FrameState]:
+    """The rows of a ``tracking.csv``, in file order.
+
+    Raises:
+        InputError: Unreadable, a column missing, or a row cut short (a child that died
+            while writing it).
+
+    """
+    try:
+        with Path(path).open(newline='') as f:
+            return [
+                FrameState(
+                    float(row['stamp']),
+                    row['state'],
+                    int(row['tracked_points']),
+                    float(ms) if (ms := row.get('ms')) else None,
+                )
+                for row in csv.DictReader(f)
+            ]
+    except (OSError, KeyError, ValueError, TypeError) as err:
+        msg = f'{path}: not a tracking.csv with columns stamp,state,tracked_points ({err!r})'
+        raise InputError(msg) from None
+
+
+def read_ok_fraction(path: Path) -> float:
+    """Share of frames in a ``tracking.csv`` that ``is_tracked`` (0..1).
+
+    Raises:
+        InputError: Unreadable file, missing columns, or no frames.
+
+    """
+    frames = read_tracking(path)
+    if not frames:
+        msg = f'{path}: no frames'
+        raise InputError(msg)
+    return tally(frames).ok_fraction
+
+
+def _stamp_key(stamp_s: float) -> str:
+    # The child writes stamps with 6 decimals; keyframes are matched on that text.
+    return f'{stamp_s:.6f}'
+
+
+def tally(frames: Sequence[FrameState], keyframe_stamps_s: Collection[float] = ()) -> Tracking:
+    """Counts, lost segments and new maps of one run's frames.
+
+    A lost segment runs from the first untracked frame after tracking started to the
+    next tracked one (or the last frame); ORB-SLAM3's Atlas starts a new map when it falls
+    back to NOT_INITIALIZED after having tracked.
+    """
+    tr = Tracking(frames=len(frames), keyframes=len({_stamp_key(t) for t in keyframe_stamps_s}))
+    initialised = False
+    lost_from: float | None = None
+    for frame in frames:
+        state, good = frame.state, frame.tracked
+        tr.tracked_ok += good
+        tr.ok_without_points += state == 'OK' and frame.tracked_points == 0
+        tr.recently_lost += state == 'RECENTLY_LOST'
+        tr.not_initialised += state in {'NOT_INITIALIZED', 'NO_IMAGES_YET', 'SYSTEM_NOT_READY'}
+        if good and not initialised:
+            initialised = True
+            tr.maps += 1
+        elif initialised and state == 'NOT_INITIALIZED' and lost_from is None:
+            tr.maps += 1
+        if initialised and not good and lost_from is None:
+            lost_from = frame.stamp_s
+        elif good and lost_from is not None:
+            tr.lost_segments.append((lost_from, frame.stamp_s))
+            lost_from = None
+    if lost_from is not None and frames:
+        tr.lost_segments.append((lost_from, frames[-1].stamp_s))
+    ms = np.array([f.ms for f in frames if f.ms is not None])
+    if ms.size:
+        tr.ms_median = float(np.median(ms))
+        tr.ms_p95 = float(np.percentile(ms, 95))
+        tr.ms_max = float(ms.max())
+    return tr
+
+
+def mark_keyframes(
+    path: Path, frames: Sequence[FrameState], keyframe_stamps_s: Collection[float]
+) -> None:
+    """Rewrite ``tracking.csv`` with a ``keyframe`` column (1 where a keyframe was made).
+
+    Raises:
+        OSError: It cannot be written.
+
+    """
+    keys = {_stamp_key(t) for t in keyframe_stamps_s}
+    with Path(path).open('w', newline='') as f:
+        out = csv.writer(f)
+        out.writerow([*TRACKING_COLUMNS, 'keyframe'])
+        for frame in frames:
+            stamp = _stamp_key(frame.stamp_s)
+            ms = '' if frame.ms is None else f'{frame.ms:.2f}'
+            out.writerow([stamp, frame.state, frame.tracked_points, ms, int(stamp in keys)])
