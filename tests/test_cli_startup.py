@@ -92,7 +92,8 @@ def test_the_names_help_shows_are_the_ones_the_library_uses() -> None:
     from thermbench.sim.names import SCENARIO_NAMES
 
     assert tuple(SCENARIOS) == SCENARIO_NAMES
-    assert (trajectory.ALIGNMENTS, trajectory.MAX_DT_S) == (choices.ALIGNMENTS, choices.MAX_DT_S)
+    assert trajectory.ALIGNMENTS is choices.ALIGNMENTS
+    assert trajectory.MAX_DT_S == choices.MAX_DT_S
     assert formats.TrajectoryFormat is choices.TrajectoryFormat
     assert bagwrite.COMPRESSIONS is bagformat.COMPRESSIONS
 

@@ -31,6 +31,7 @@ from evo.core import geometry, sync
 from scipy.spatial.transform import Rotation
 
 from thermbench.errors import InputError
+from thermbench.evaluation.choices import ALIGNMENTS, MAX_DT_S, Align
 from thermbench.evaluation.formats import (
     CAMERA_TRAJECTORY,
     Trajectory,
@@ -85,12 +86,8 @@ if TYPE_CHECKING:
 
     Array = npt.NDArray[np.float64]
 
-Align = Literal['se3', 'sim3', 'origin', 'none']
 DeltaUnit = Literal['m', 's', 'f']
 
-ALIGNMENTS: tuple[Align, ...] = ('se3', 'sim3', 'origin', 'none')
-#: Largest stamp difference of a matched pair: evo's default (``--t_max_diff``).
-MAX_DT_S = 0.01
 #: A gap between consecutive matched poses longer than this many median periods is
 #: counted as not covered.
 GAP_PERIODS = 3.0
