@@ -22,15 +22,16 @@ Choosing settings, vocabulary and the run directory, and repeating runs, are the
 
 from __future__ import annotations
 
+import contextlib
 import json
-from contextlib import suppress
+import signal
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal, Protocol
 
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.io.tum import read_trajectory
-from thermbench.slam.process import describe_exit, has_poses, log_tail, segfaulted, supervise
+from thermbench.slam.process import LOG_HEADER, supervise
 from thermbench.slam.runs import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY, LOG, TRACKING_CSV
 
 if TYPE_CHECKING:
@@ -45,6 +46,8 @@ Mode = Literal['rgbd', 'mono']
 NEVER_INITIALISED = 3
 #: What thermbench's own child says happened (``fallback``: why it saved its own poses).
 CHILD_JSON = 'child.json'
+#: Log lines quoted in an error message.
+TAIL_LINES = 5
 
 
 @dataclass(frozen=True)
@@ -241,7 +244,50 @@ def _no_trajectory(job: SlamJob, name: str, code: int, tail: str) -> str:
 
 def _child_fallback(path: Path) -> str | None:
     """What thermbench's child saved instead of ORB-SLAM3's trajectory, if it had to."""
-    with suppress(OSError, ValueError, AttributeError):
+    with contextlib.suppress(OSError, ValueError, AttributeError):
         fallback = json.loads(path.read_text(encoding='utf-8')).get('fallback')
         return str(fallback) if fallback else None
     return None
+
+
+def has_poses(path: Path) -> bool:
+    """Whether a trajectory file exists and holds at least one pose line."""
+    try:
+        with path.open(encoding='utf-8', errors='replace') as f:
+            return any(line.strip() and not line.lstrip().startswith('#') for line in f)
+    except OSError:
+        return False
+
+
+def log_tail(log: Path, n: int = TAIL_LINES) -> str:
+    """The last ``n`` non-empty lines of the log on one line (the CLI prints one line)."""
+    try:
+        text = log.read_text(encoding='utf-8', errors='replace')
+    except OSError:
+        return '(no log)'
+    lines = [
+        line.strip()[:200]
+        for line in text.splitlines()
+        if line.strip() and not line.startswith(LOG_HEADER)
+    ]
+    return ' | '.join(lines[-n:]) if lines else '(ORB-SLAM3 printed nothing)'
+
+
+def describe_exit(returncode: int) -> str:
+    """``exit code 1``, ``signal SIGSEGV``, or a shell's 128 + n spelled out."""
+    if returncode < 0:
+        try:
+            return f'signal {signal.Signals(-returncode).name}'
+        except ValueError:
+            return f'signal {-returncode}'
+    text = f'exit code {returncode}'
+    if returncode > 128:
+        # A wrapper script (xvfb-run, a shell) reports its child's death as 128 + signal.
+        with contextlib.suppress(ValueError):
+            text += f' (128 + {signal.Signals(returncode - 128).name})'
+    return text
+
+
+def segfaulted(returncode: int) -> bool:
+    """Whether the process died of SIGSEGV, itself or under a wrapper (128 + 11)."""
+    return signal.SIGSEGV in (-returncode, returncode - 128)
