@@ -8,6 +8,7 @@ stand-in executables play ORB-SLAM3 where a real one cannot be made to fail on p
 
 from __future__ import annotations
 
+import ast
 import json
 import sys
 from pathlib import Path
@@ -177,6 +178,22 @@ def test_every_log_starts_with_the_command_to_repeat_it_by_hand(tmp_path: Path) 
     first, second = log.read_text().splitlines()
     assert first == f"{LOG_HEADER}cd '{where.resolve()}' && {sys.executable} -c 'print(\"hello\")'"
     assert second == 'hello'
+
+
+def test_the_backends_only_say_what_to_start_and_leave_running_and_judging_to_others() -> None:
+    """Both backends hand a Launch to backend.execute: neither starts, waits or judges."""
+    package = Path(__file__).resolve().parents[1] / 'thermbench' / 'slam'
+    for name in ('binary.py', 'embedded.py'):
+        tree = ast.parse((package / name).read_text(encoding='utf-8'))
+        modules = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        modules |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+        assert not modules & {'subprocess', 'signal', 'thermbench.slam.process'}, name
+        called = {
+            n.func.id
+            for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and isinstance(n.func, ast.Name)
+        }
+        assert 'execute' in called, name
 
 
 # -- one sequence reader -----------------------------------------------------------------
