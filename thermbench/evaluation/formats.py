@@ -31,6 +31,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from thermbench.errors import InputError
 from thermbench.evaluation.choices import TrajectoryFormat
+from thermbench.slam.runs import CAMERA_TRAJECTORY
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -39,7 +40,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-CAMERA_TRAJECTORY = 'CameraTrajectory.txt'
 #: Stamps above this are not seconds since 1970 (that is ~1.7e9) but nanoseconds.
 NS_STAMP = 1e12
 #: evo's ``tf_cache_lookup_frequency`` default: a ``/tf`` chain is sampled at this rate.

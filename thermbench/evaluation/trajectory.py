@@ -33,13 +33,13 @@ from scipy.spatial.transform import Rotation
 from thermbench.errors import InputError
 from thermbench.evaluation.choices import ALIGNMENTS, MAX_DT_S, Align
 from thermbench.evaluation.formats import (
-    CAMERA_TRAJECTORY,
     Trajectory,
     read_trajectory,
     read_tum,
     split_bag_spec,
 )
 from thermbench.slam.runs import (
+    CAMERA_TRAJECTORY,
     TRACKING_CSV,
     SessionState,
     is_session,

@@ -47,6 +47,7 @@ import numpy as np
 import numpy.typing as npt
 
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.io.paths import write_atomic
 from thermbench.slam.frames import list_frames, listing_name
 
 if TYPE_CHECKING:
@@ -328,13 +329,7 @@ def write_vocabulary(vocab: Vocabulary, path: Path) -> None:
     """Write ``vocab`` to ``path`` atomically (a half-written vocabulary crashes ORB-SLAM3)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f'.{path.name}.partial')
-    try:
-        tmp.write_text(vocabulary_text(vocab), encoding='ascii')
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(path, vocabulary_text(vocab), encoding='ascii')
 
 
 def read_vocabulary(path: Path) -> Vocabulary:

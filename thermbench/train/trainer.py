@@ -13,6 +13,7 @@ gap) and ``evaluate`` scores it with ``thermbench.evaluation.depth.depth_metrics
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import sys
@@ -26,6 +27,7 @@ import torch
 
 from thermbench.errors import InputError
 from thermbench.evaluation.depth import DepthMetrics, depth_metrics
+from thermbench.io.paths import write_atomic
 from thermbench.train.config import ModelConfig, TrainConfig, check_output, expand_sequences
 from thermbench.train.data import (
     ClipSampler,
@@ -186,9 +188,11 @@ def _lr(step: int, config: TrainConfig) -> float:
 
 
 def _save(path: Path, payload: dict[str, Any]) -> None:
-    tmp = path.with_suffix('.tmp')
-    torch.save(payload, tmp)
-    tmp.replace(path)
+    # Serialised in memory first: a failing torch.save leaves neither a half checkpoint
+    # nor a temporary file behind.
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    write_atomic(path, buffer.getvalue())
 
 
 def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = None) -> TrainResult:
