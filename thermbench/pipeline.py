@@ -39,6 +39,7 @@ from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_ba
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.evaluation.depth import depth_metrics, load_pair
 from thermbench.evaluation.plots import write_figures
+from thermbench.evaluation.report import pipeline_markdown, suite_markdown
 from thermbench.evaluation.trajectory import (
     ALIGNMENTS,
     MAX_DT_S,
@@ -852,24 +853,14 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
             indent=2,
         ),
     )
-    head = '| metric (median over runs) | ' + ' | '.join(names) + ' |'
-    rule = '|---|' + '---|' * len(names)
-    rows = [
-        f'| {label} | ' + ' | '.join(_fmt(m.metrics.get(key)) for m in members) + ' |'
-        for key, label in _rows(*(m.metrics for m in members))
-    ]
-    links = '\n'.join(
-        f'- {m.out_dir.name}: [{m.report_md.relative_to(out.parent)}]'
-        f'(../{m.report_md.relative_to(out.parent)})'
-        for m in members
-    )
-    pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
-    md = (
-        f'# {suite.name}\n\n{suite.table("pipeline").get("description", "")}\n\n'
-        f'Suite: `{suite.path}`; thermbench {__version__}. Figures: the median run of each '
-        f'pipeline; ground truth of {names[0]}.\n\n'
-        f'{head}\n{rule}\n' + '\n'.join(rows) + f'\n\nPer-pipeline reports:\n{links}\n\n'
-        f'{pictures}\n'
+    md = suite_markdown(
+        suite.name,
+        description=suite.table('pipeline').get('description', ''),
+        source=f'Suite: `{suite.path}`; thermbench {__version__}. Figures: the median run of '
+        f'each pipeline; ground truth of {names[0]}.',
+        members={m.out_dir.name: m.metrics for m in members},
+        links=[(m.out_dir.name, str(m.report_md.relative_to(out.parent))) for m in members],
+        figures=[str(f.relative_to(out)) for f in figures],
     )
     path = out / 'report.md'
     write_atomic(path, md)
@@ -920,44 +911,15 @@ def _write_report(  # noqa: PLR0917 - private, one caller
             indent=2,
         ),
     )
-    rows = '\n'.join(f'| {label} | {_fmt(metrics.get(key))} |' for key, label in _rows(metrics))
-    pictures = '\n'.join(f'![{f.stem}]({f.relative_to(out)})' for f in figures)
-    md = (
-        f'# {pipe.name}\n\n{pipe.table("pipeline").get("description", "")}\n\n'
-        f'Pipeline: `{pipe.path}`; thermbench {__version__}; sequence '
-        f'{"reused" if reused else "converted"}.\n\n'
-        f'| metric (median over runs) | value |\n|---|---|\n{rows}\n\n'
-        f'Stage times: {", ".join(f"{k} {v:.1f} s" for k, v in stages.items())}.\n\n'
-        f'{pictures}\n'
+    md = pipeline_markdown(
+        pipe.name,
+        description=pipe.table('pipeline').get('description', ''),
+        source=f'Pipeline: `{pipe.path}`; thermbench {__version__}; sequence '
+        f'{"reused" if reused else "converted"}.',
+        metrics=metrics,
+        figures=[str(f.relative_to(out)) for f in figures],
+        stages_s=stages,
     )
     path = out / 'report.md'
     write_atomic(path, md)
     return path
-
-
-_AXIS_ROWS = [
-    ('rmse_x_median', 'X RMSE'),
-    ('rmse_y_median', 'Y RMSE'),
-    ('rmse_z_median', 'Z RMSE'),
-    ('rmse_median', 'Euclidean RMSE'),
-    ('mean_median', 'Euclidean mean'),
-    ('max_median', 'Euclidean max'),
-    ('rot_rmse_deg_median', 'rotation RMSE (deg)'),
-    ('coverage_median', 'coverage'),
-    ('ok_fraction_median', 'frames tracked OK'),
-]
-_DEPTH_ROWS = [
-    ('depth_abs_rel', 'predicted depth AbsRel'),
-    ('depth_rmse', 'predicted depth RMSE (m)'),
-    ('depth_a1', 'predicted depth a1'),
-]
-
-
-def _rows(*metrics: dict[str, float | None]) -> list[tuple[str, str]]:
-    """The report's metric rows: the depth ones only where depth was predicted."""
-    depth = any(m.get('depth_abs_rel') is not None for m in metrics)
-    return _AXIS_ROWS + (_DEPTH_ROWS if depth else [])
-
-
-def _fmt(value: float | None) -> str:
-    return '-' if value is None else f'{value:.4f}'

@@ -36,6 +36,7 @@ from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
+from thermbench.evaluation.report import markdown_table, number
 from thermbench.io.paths import write_atomic
 from thermbench.pipeline import DEPTH_METRICS, Plan, check_out, execute, prepare_all
 
@@ -361,17 +362,18 @@ def junit_xml(report: RegressReport) -> str:
 def summary_markdown(report: RegressReport) -> str:
     """The report as a Markdown table."""
     rows = [
-        f'| {c.pipeline} | {c.metric} | {_num(c.value)} | {_num(c.baseline)} | '
-        f'{"pass" if c.passed else "**FAIL**"} | {c.message} |'
+        [
+            c.pipeline,
+            c.metric,
+            number(c.value, '{:.4g}'),
+            number(c.baseline, '{:.4g}'),
+            'pass' if c.passed else '**FAIL**',
+            c.message,
+        ]
         for c in report.checks
     ]
-    rows += [f'| {n} | (run) | - | - | **ERROR** | {e} |' for n, e in report.errors.items()]
+    rows += [[n, '(run)', '-', '-', '**ERROR**', e] for n, e in report.errors.items()]
     verdict = 'passed' if report.passed else 'REGRESSED'
-    return (
-        '# thermbench regress: ' + verdict + '\n\n| pipeline | metric | value | baseline '
-        '| result | detail |\n|---|---|---|---|---|---|\n' + '\n'.join(rows) + '\n'
-    )
-
-
-def _num(value: float | None) -> str:
-    return '-' if value is None else f'{value:.4g}'
+    table = markdown_table(['pipeline', 'metric', 'value', 'baseline', 'result', 'detail'], rows)
+    # An empty table ends in a blank line, as it always has.
+    return f'# thermbench regress: {verdict}\n\n{table}\n' + ('' if rows else '\n')

@@ -16,7 +16,6 @@ import math
 import os
 import tempfile
 from contextlib import contextmanager, suppress
-from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,7 +27,7 @@ if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
 
     from thermbench.evaluation.formats import Trajectory
-    from thermbench.evaluation.trajectory import AteResult, SessionAte, Spread
+    from thermbench.evaluation.trajectory import AteResult, SessionAte
 
 
 _EVO_NOTE = (
@@ -138,11 +137,13 @@ def run(args: argparse.Namespace) -> int:
     check_writable(files, folders=[args.plot] if args.plot is not None else [])
     with _warnings_after_success():
         gt, rows, sessions = _evaluate(args)
-    print(format_table(rows, sessions))
+    from thermbench.evaluation.report import ate_table, errors_csv
+
+    print(ate_table(rows, sessions))
     if args.json is not None:
         write_result(args.json, json.dumps(_json(args, rows, sessions), indent=2) + '\n')
     if args.csv is not None:
-        write_result(args.csv, _csv(rows))
+        write_result(args.csv, errors_csv(rows))
     if args.plot is not None:
         from thermbench.evaluation.plots import write_figures
 
@@ -257,136 +258,19 @@ def _relabel(r: AteResult, label: str) -> AteResult:
     return replace(r, label=label)
 
 
-_COLUMNS = (
-    ('matched', 'poses', '{:.0f}'),
-    ('coverage', 'cover', '{:.0%}'),
-    ('ok_fraction', 'OK', '{:.0%}'),
-    ('rmse_x', 'x rmse', '{:.3f}'),
-    ('rmse_y', 'y rmse', '{:.3f}'),
-    ('rmse_z', 'z rmse', '{:.3f}'),
-    ('rmse', 'rmse', '{:.3f}'),
-    ('mean', 'mean', '{:.3f}'),
-    ('median', 'median', '{:.3f}'),
-    ('max', 'max', '{:.3f}'),
-    ('rot_rmse_deg', 'rot deg', '{:.2f}'),
-    ('rpe_rmse', 'rpe', '{:.3f}'),
-)
-
-
-def _cell(fmt: str, value: float | None) -> str:
-    return '-' if value is None else fmt.format(value)
-
-
-def format_table(rows: Sequence[AteResult], sessions: Sequence[tuple[str, SessionAte]]) -> str:
-    """The printed table: one row per estimate (metres), then each session's median [min, max]."""
-    head = ['estimate', *(h for _, h, _ in _COLUMNS)]
-    body = [[r.label, *(_cell(f, r.summary()[k]) for k, _, f in _COLUMNS)] for r in rows]
-    for name, s in sessions:
-        prefix = f'{name}: ' if len(sessions) > 1 or len(rows) > len(s.runs) else ''
-        over = f' ({len(s.runs)} of {s.runs_total} runs)'
-        body.append(
-            [f'{prefix}median{over}', *(_median_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
-        )
-        body.append(
-            [f'{prefix}min..max', *(_range_cell(s.summary.get(k), f) for k, _, f in _COLUMNS)]
-        )
-    widths = [max(len(row[c]) for row in [head, *body]) for c in range(len(head))]
-    lines = [
-        '  '.join(
-            cell.ljust(w) if c == 0 else cell.rjust(w)
-            for c, (cell, w) in enumerate(zip(row, widths, strict=True))
-        )
-        for row in [head, *body]
-    ]
-    notes = [
-        f'{name}: {len(s.failed)} run(s) not evaluated: '
-        + '; '.join(f'{p.name}: {why}' for p, why in s.failed)
-        for name, s in sessions
-        if s.failed
-    ]
-    align = rows[0].alignment.method if rows else ''
-    delta, unit = rows[0].rpe_delta if rows else (0.0, 'm')
-    footer = f'errors in metres, alignment {align}, RPE over {delta:g} {unit}'
-    cover = (
-        "cover: share of the ground truth's time span with matched poses (below 100% where "
-        'the estimate does not span it: a late start, tracking lost, frames dropped at FFC)'
-    )
-    states = [
-        f'{name}: a {s.state} session (--allow-partial): {len(s.runs)} of {s.runs_total} '
-        'runs evaluated, not a complete result'
-        for name, s in sessions
-        if s.state != 'complete'
-    ]
-    return '\n'.join([*lines, footer, cover, *states, *notes])
-
-
-def _median_cell(s: Spread | None, fmt: str) -> str:
-    return '-' if s is None else fmt.format(s.median)
-
-
-def _range_cell(s: Spread | None, fmt: str) -> str:
-    return '-' if s is None else f'{fmt.format(s.min)}..{fmt.format(s.max)}'
-
-
-def _result_json(r: AteResult) -> dict[str, Any]:
-    return {
-        'label': r.label,
-        'estimate': None if r.estimate is None else str(r.estimate),
-        'x': asdict(r.x),
-        'y': asdict(r.y),
-        'z': asdict(r.z),
-        'translation': asdict(r.translation),
-        'rotation_deg': asdict(r.rotation_deg),
-        'rpe': None if r.rpe is None else asdict(r.rpe),
-        'rpe_delta': {'value': r.rpe_delta[0], 'unit': r.rpe_delta[1]},
-        'coverage': asdict(r.coverage),
-        'ok_fraction': r.ok_fraction,
-        'alignment': {
-            'method': r.alignment.method,
-            'rotation': r.alignment.rotation.tolist(),
-            'translation': r.alignment.translation.tolist(),
-            'scale': r.alignment.scale,
-            'poses_used': r.alignment.poses_used,
-        },
-    }
-
-
 def _json(
     args: argparse.Namespace, rows: Sequence[AteResult], sessions: Sequence[tuple[str, SessionAte]]
 ) -> dict[str, Any]:
-    return {
-        'groundtruth': str(args.groundtruth),
-        'options': {
-            **_options(args),
-            'gt_format': args.gt_format,
-            'est_format': args.est_format,
-            'gt_stamp_scale': args.gt_stamp_scale,
-            'times': None if args.times is None else str(args.times),
-        },
-        'estimates': [_result_json(r) for r in rows],
-        'sessions': [
-            {
-                'name': name,
-                'session': str(s.session),
-                'state': s.state,
-                'runs_evaluated': len(s.runs),
-                'runs_total': s.runs_total,
-                'runs_note': f'{len(s.runs)} of {s.runs_total} runs',
-                'summary': {k: asdict(v) for k, v in s.summary.items()},
-                'failed': [{'run': str(p), 'error': why} for p, why in s.failed],
-            }
-            for name, s in sessions
-        ],
+    from thermbench.evaluation.report import ate_json
+
+    options = {
+        **_options(args),
+        'gt_format': args.gt_format,
+        'est_format': args.est_format,
+        'gt_stamp_scale': args.gt_stamp_scale,
+        'times': None if args.times is None else str(args.times),
     }
-
-
-def _csv(rows: Sequence[AteResult]) -> str:
-    lines = ['label,stamp,ex,ey,ez,e']
-    for r in rows:
-        err = r.errors
-        for t, x, y, z, e in zip(err.stamps_s, err.ex, err.ey, err.ez, err.e, strict=True):
-            lines.append(f'{r.label},{t:.6f},{x:.6f},{y:.6f},{z:.6f},{e:.6f}')
-    return '\n'.join(lines) + '\n'
+    return ate_json(args.groundtruth, options, rows, sessions)
 
 
 def check_writable(outputs: Sequence[Path], *, folders: Sequence[Path] = ()) -> None:
