@@ -22,3 +22,22 @@ class InputError(ThermbenchError):
 
 class BagError(InputError):
     """A bag that cannot be opened or read: missing, empty, truncated, corrupt or foreign."""
+
+
+class SequenceError(InputError):
+    """A sequence listing (``associations.txt``, ``rgb.txt``, ``depth.txt``) out of format."""
+
+
+class TrajectoryError(InputError):
+    """A trajectory (a TUM, EuRoC or KITTI file, or a bag topic) that cannot be read as one."""
+
+
+def prefixed(err: ThermbenchError, prefix: str) -> ThermbenchError:
+    """A new error of ``err``'s class whose message is ``prefix`` then ``err``'s.
+
+    Raise it ``from err``: the original stays the ``__cause__``, with its traceback, and
+    ``err`` itself is left as it was (its ``args`` are not rewritten).
+    """
+    new = type(err)(f'{prefix}{err}')
+    new.__dict__.update(err.__dict__)
+    return new

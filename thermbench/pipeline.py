@@ -36,7 +36,7 @@ from typing import Any, get_args
 
 from thermbench import __version__
 from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_bag
-from thermbench.errors import InputError, ThermbenchError
+from thermbench.errors import InputError, ThermbenchError, prefixed
 from thermbench.evaluation.depth import depth_metrics, load_pair
 from thermbench.evaluation.plots import write_figures
 from thermbench.evaluation.report import pipeline_markdown, suite_markdown
@@ -815,8 +815,7 @@ def run_suite(
         try:
             members.append(execute(plan, out_root=out_root))
         except ThermbenchError as err:
-            err.args = (f'{plan.pipe.path.name}: {err}',)
-            raise
+            raise prefixed(err, f'{plan.pipe.path.name}: ') from err
     out.mkdir(parents=True, exist_ok=True)
     report_md = _write_comparison(out, suite, members)
     return SuiteResult(out_dir=out, members=members, report_md=report_md)
@@ -887,7 +886,7 @@ class _Stage:
     def __exit__(self, exc_type: object, exc: BaseException | None, tb: object) -> None:
         self.times[self.name] = time.perf_counter() - self.start
         if isinstance(exc, ThermbenchError) and not str(exc).startswith('stage '):
-            exc.args = (f'stage {self.name} failed: {exc}',)
+            raise prefixed(exc, f'stage {self.name} failed: ') from exc
 
 
 def _write_report(  # noqa: PLR0917 - private, one caller

@@ -12,6 +12,8 @@ stamps with different poses (the TUM benchmark has them) are kept, as evo keeps 
 each with one warning line. What cannot be read without guessing is refused with the
 remedy: an 8-column CSV without a header says nothing of its quaternion order, a
 12-column file is KITTI only when said so.
+A refusal is a ``TrajectoryError`` (an ``InputError``: exit code 2); a damaged bag is
+the ``BagError`` of ``thermbench.io.bags``.
 
 Deliberately not here: matching, aligning and measuring (``thermbench.evaluation
 .trajectory``), and writing trajectories.
@@ -29,7 +31,7 @@ import numpy as np
 from evo.core.trajectory import PoseTrajectory3D
 from scipy.spatial.transform import Rotation, Slerp
 
-from thermbench.errors import InputError
+from thermbench.errors import TrajectoryError
 from thermbench.evaluation.choices import TrajectoryFormat
 from thermbench.slam.runs import CAMERA_TRAJECTORY
 
@@ -125,11 +127,11 @@ def _finish(
     finite = np.isfinite(values).all(axis=1)
     if not finite.all():
         msg = f'{at(int(np.argmin(finite)))}: NaN or infinite value'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     norms = np.linalg.norm(quat_xyzw, axis=1)
     if (norms < 1e-6).any():
         msg = f'{at(int(np.argmax(norms < 1e-6)))}: zero quaternion'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     notes: list[str] = []
     big = float(np.abs(raw_stamps).max()) > NS_STAMP
     if stamp_scale is not None:
@@ -139,7 +141,7 @@ def _finish(
                 f'{where}: stamps look like nanoseconds, but {flag} {stamp_scale:g} keeps them '
                 f'so; pass {flag} 1e-9, or leave it out to detect the unit per file'
             )
-            raise InputError(msg)
+            raise TrajectoryError(msg)
     elif unit_ns or (unit_ns is None and big):
         stamps = _scaled(raw_stamps, 1e-9)
         if unit_ns is None:
@@ -193,7 +195,7 @@ def _read_table(path: Path) -> _Table:
         text = path.read_text(encoding='utf-8-sig')
     except (OSError, UnicodeDecodeError) as err:
         msg = f'{path}: cannot read the trajectory ({err})'
-        raise InputError(msg) from None
+        raise TrajectoryError(msg) from None
     rows: list[list[str]] = []
     numbers: list[int] = []
     last_comment: str | None = None
@@ -217,7 +219,7 @@ def _read_table(path: Path) -> _Table:
         numbers.append(number)
     if not rows:
         msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _Table(rows=rows, numbers=numbers, header=header, commas=commas)
 
 
@@ -238,18 +240,18 @@ def _numbers(path: Path, table: _Table, columns: int | None) -> Array:
         for fields, number in zip(table.rows, table.numbers, strict=True):
             if len(fields) != columns:
                 msg = f'{path}:{number}: expected {columns} columns, got {len(fields)}'
-                raise InputError(msg)
+                raise TrajectoryError(msg)
     width = len(table.rows[0])
     for fields, number in zip(table.rows, table.numbers, strict=True):
         if len(fields) != width:
             msg = f'{path}:{number}: {len(fields)} columns where the first line has {width}'
-            raise InputError(msg)
+            raise TrajectoryError(msg)
     try:
         return np.array(table.rows, dtype=np.float64)
     except ValueError:
         bad = next(i for i, r in enumerate(table.rows) if not _all_floats(r))
         msg = f'{path}:{table.numbers[bad]}: not a number in {" ".join(table.rows[bad])!r}'
-        raise InputError(msg) from None
+        raise TrajectoryError(msg) from None
 
 
 def _all_floats(fields: list[str]) -> bool:
@@ -324,7 +326,7 @@ def read_tum(
         flag: The option that sets ``stamp_scale``, for messages.
 
     Raises:
-        InputError: Unreadable or empty file, a line without eight numbers, NaN or
+        TrajectoryError: Unreadable or empty file, a line without eight numbers, NaN or
             infinite values, zero quaternions, or nanosecond stamps kept so by an
             explicit ``stamp_scale``; the message names the file (and line). Stamps out
             of order are sorted, a line repeating the previous one exactly (as ORB-SLAM3
@@ -348,7 +350,7 @@ def _tum(
             )
             if len(fields) == 12:
                 msg += '; 12 numbers without a stamp are KITTI poses: pass --format kitti'
-            raise InputError(msg)
+            raise TrajectoryError(msg)
     values = _numbers(path, table, 8)
     return _finish(
         path,
@@ -377,7 +379,7 @@ def _by_header(
     need = max(columns.stamp, *columns.xyz, *columns.quat_xyzw) + 1
     if values.shape[1] < need:
         msg = f'{path}: the header names {need} columns, the lines have {values.shape[1]}'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _finish(
         path,
         values[:, columns.stamp],
@@ -402,7 +404,7 @@ def _euroc(
             f'{path}: EuRoC ground truth has at least 8 columns (timestamp [ns], p x y z, '
             f'q w x y z), this has {values.shape[1]}'
         )
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _finish(
         path,
         values[:, 0],
@@ -452,7 +454,7 @@ def _kitti(
     stamps = read_times(times)
     if len(stamps) != len(values):
         msg = f'{times} has {len(stamps)} stamps but {path} has {len(values)} poses; one each'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _finish(
         path,
         stamps,
@@ -471,14 +473,14 @@ def read_times(path: Path) -> Array:
     """One stamp per line (KITTI's ``times.txt``); ``#`` comments allowed.
 
     Raises:
-        InputError: Unreadable, empty, or a line that is not one number.
+        TrajectoryError: Unreadable, empty, or a line that is not one number.
 
     """
     table = _read_table(Path(path))
     if any(len(r) != 1 for r in table.rows):
         bad = next(i for i, r in enumerate(table.rows) if len(r) != 1)
         msg = f'{path}:{table.numbers[bad]}: expected one stamp per line'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _numbers(Path(path), table, 1)[:, 0]
 
 
@@ -506,7 +508,7 @@ def read_trajectory(
         format_flag: The option that sets ``fmt``, for messages.
 
     Raises:
-        InputError: Unreadable or malformed; a file whose layout cannot be known
+        TrajectoryError: Unreadable or malformed; a file whose layout cannot be known
             without guessing (names the flag that says it).
 
     """
@@ -516,12 +518,12 @@ def read_trajectory(
     path = Path(path)
     if path.suffix in _BAG_SUFFIXES or (path / 'metadata.yaml').is_file():
         msg = f'{path} is a bag: name the topic, {path}:/TOPIC ({_pose_topics(path)})'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     if not path.is_file():
         msg = f'{path}: no such trajectory file'
         if ':' in spec:
             msg += '; a trajectory in a bag is BAG:/topic, with a bag that exists'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     table = _read_table(path)
     columns = _header_columns(table.header)
     layout = fmt if fmt != 'auto' else _detect(path, table, columns, format_flag)
@@ -547,14 +549,14 @@ def _detect(
             '(--format kitti for both files), with --times FILE for their stamps or poses '
             'matched by index'
         )
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     if table.commas and ncols >= 8:
         msg = (
             f'{path}: {ncols} comma-separated columns and no header naming them: the '
             'quaternion order (TUM: qx qy qz qw last; EuRoC: qw qx qy qz) cannot be known; '
             f'pass {format_flag} tum or {format_flag} euroc, or add the header line'
         )
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return 'tum'
 
 
@@ -586,7 +588,7 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
     moving link of the chain is known, interpolated as tf2 does (linear, slerp).
 
     Raises:
-        InputError: A damaged bag, an unknown topic or frame, a message type without a
+        TrajectoryError: A damaged bag, an unknown topic or frame, a message type without a
             pose, or no message.
 
     """
@@ -603,13 +605,13 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
         info = topics.get(topic)
         if info is None:
             msg = f'{bag_path} has no topic {topic}; {_pose_topics(bag_path)}'
-            raise InputError(msg)
+            raise TrajectoryError(msg)
         if info.msgtype not in (*POSE_TYPES, _POINT):
             msg = (
                 f'{where}: a {info.msgtype} topic carries no pose; give a PoseStamped, '
                 'Odometry or TransformStamped topic, or /tf:parent.child'
             )
-            raise InputError(msg)
+            raise TrajectoryError(msg)
         stamps: list[float] = []
         xyz: list[tuple[float, float, float]] = []
         quat: list[tuple[float, float, float, float]] = []
@@ -621,7 +623,7 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
             quat.append(q)
     if not stamps:
         msg = f'{where}: no messages'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     return _finish(
         where,
         np.asarray(stamps, dtype=np.float64),
@@ -685,12 +687,12 @@ def _tf_trajectory(bag: object, tf_topic: str, chain: str, where: str, label: st
     parent, _, child = chain.partition('.')
     if not parent or not child:
         msg = f'{where}: a tf trajectory is /tf:PARENT.CHILD (e.g. /tf:map.base_link)'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     topics = bag.topics  # type: ignore[attr-defined]
     if tf_topic not in topics or topics[tf_topic].msgtype != TF_MESSAGE:
         tf = ', '.join(t for t, i in topics.items() if i.msgtype == TF_MESSAGE) or 'none'
         msg = f'{where}: the bag has no tf topic {tf_topic}; its tf topics: {tf}'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     links: dict[str, _Link] = {}
     first_ns: int | None = None
     wanted = [tf_topic] + (['/tf_static'] if '/tf_static' in topics else [])
@@ -712,7 +714,7 @@ def _tf_trajectory(bag: object, tf_topic: str, chain: str, where: str, label: st
     moving = [links[c] for c, _ in path_up if not links[c].static]
     if first_ns is None or not moving:
         msg = f'{where}: no moving transform between {parent} and {child} on {tf_topic}'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     order = {id(link): np.argsort(np.asarray(link.stamps_ns), kind='stable') for link in moving}
     latest = min(max(link.stamps_ns) for link in moving)
     step = 1_000_000_000 // TF_LOOKUP_HZ
@@ -721,7 +723,7 @@ def _tf_trajectory(bag: object, tf_topic: str, chain: str, where: str, label: st
     grid = grid[grid >= earliest]  # tf2 cannot extrapolate back: evo skips those times
     if not len(grid):
         msg = f'{where}: the chain {parent} -> {child} is never known at a lookup time'
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     total = np.tile(np.eye(4), (len(grid), 1, 1))
     for frame, sign in path_up:
         link = links[frame]
@@ -772,7 +774,7 @@ def _tf_path(links: dict[str, _Link], parent: str, child: str, where: str) -> li
         msg = (
             f'{where}: no tf chain from {parent} to {child}; frames: {", ".join(frames) or "none"}'
         )
-        raise InputError(msg)
+        raise TrajectoryError(msg)
     # T_parent_child = inv(T_common_parent) @ T_common_child
     ups = [(f, -1) for f in from_parent[: from_parent.index(common)]]
     downs = [(f, 1) for f in reversed(from_child[: from_child.index(common)])]

@@ -47,7 +47,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from thermbench.errors import InputError, ThermbenchError
+from thermbench.errors import InputError, SequenceError, ThermbenchError, TrajectoryError
 from thermbench.geometry import matrix_to_pose, pose_matrix
 from thermbench.io.depthpng import depth_to_png
 
@@ -615,7 +615,9 @@ def write_trajectory(
 _SPLIT = re.compile(r'[\s,]+')
 
 
-def _data_lines(path: Path) -> Iterable[tuple[int, list[str]]]:
+def _data_lines(
+    path: Path, error: type[InputError] = SequenceError
+) -> Iterable[tuple[int, list[str]]]:
     """Non-comment lines of a TUM text file as fields, with 1-based line numbers.
 
     The TUM tools' rules: commas and tabs separate like spaces; lines starting with ``#``
@@ -625,7 +627,7 @@ def _data_lines(path: Path) -> Iterable[tuple[int, list[str]]]:
         text = Path(path).read_text(encoding='utf-8')
     except (OSError, UnicodeDecodeError) as err:
         msg = f'{path}: cannot read ({err})'
-        raise InputError(msg) from None
+        raise error(msg) from None
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if not stripped or stripped.startswith('#'):
@@ -637,32 +639,32 @@ def read_trajectory(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np
     """Read a TUM trajectory: (N,) stamps and (N, 4, 4) camera-to-world poses, file order.
 
     Raises:
-        InputError: A line without exactly eight numbers, a NaN or infinite value, or a
+        TrajectoryError: A line without exactly eight numbers, a NaN or infinite value, or a
             quaternion far from unit length; the message names file and line.
 
     """
     stamps: list[float] = []
     poses: list[FloatArray] = []
-    for number, fields in _data_lines(path):
+    for number, fields in _data_lines(path, TrajectoryError):
         where = f'{path}:{number}'
         if len(fields) != 8:
             msg = f'{where}: expected 8 columns (timestamp tx ty tz qx qy qz qw), got {len(fields)}'
-            raise InputError(msg)
+            raise TrajectoryError(msg)
         try:
             values = np.array([float(f) for f in fields])
         except ValueError:
             msg = f'{where}: not a number in {" ".join(fields)!r}'
-            raise InputError(msg) from None
+            raise TrajectoryError(msg) from None
         if not np.isfinite(values).all():
             msg = f'{where}: NaN or infinite value'
-            raise InputError(msg)
+            raise TrajectoryError(msg)
         norm = float(np.linalg.norm(values[4:]))
         if abs(norm - 1.0) > 1e-2:
             msg = (
                 f'{where}: quaternion (qx qy qz qw) has length {norm:.4g}, not 1; is the '
                 'column order timestamp tx ty tz qx qy qz qw?'
             )
-            raise InputError(msg)
+            raise TrajectoryError(msg)
         stamps.append(float(values[0]))
         poses.append(pose_matrix(values[1:4], values[4:] / norm))
     if not poses:
@@ -684,7 +686,7 @@ def read_associations(path: Path) -> list[Association]:
     """Read an associations file by the TUM benchmark's ``associate.py`` rules.
 
     Raises:
-        InputError: A line that is not ``t rgb_file t depth_file``; names file and line.
+        SequenceError: A line that is not ``t rgb_file t depth_file``; names file and line.
 
     """
     out: list[Association] = []
@@ -692,12 +694,12 @@ def read_associations(path: Path) -> list[Association]:
         where = f'{path}:{number}'
         if len(fields) != 4:
             msg = f'{where}: expected "t rgb_file t depth_file", got {len(fields)} columns'
-            raise InputError(msg)
+            raise SequenceError(msg)
         try:
             out.append(Association(float(fields[0]), fields[1], float(fields[2]), fields[3]))
         except ValueError:
             msg = f'{where}: a stamp is not a number'
-            raise InputError(msg) from None
+            raise SequenceError(msg) from None
     return out
 
 
@@ -705,17 +707,17 @@ def read_image_list(path: Path) -> list[tuple[float, str]]:
     """Read ``rgb.txt`` or ``depth.txt``: (stamp, file) pairs in file order.
 
     Raises:
-        InputError: A line that is not ``timestamp filename``; names file and line.
+        SequenceError: A line that is not ``timestamp filename``; names file and line.
 
     """
     out: list[tuple[float, str]] = []
     for number, fields in _data_lines(path):
         if len(fields) != 2:
             msg = f'{path}:{number}: expected "timestamp filename", got {len(fields)} columns'
-            raise InputError(msg)
+            raise SequenceError(msg)
         try:
             out.append((float(fields[0]), fields[1]))
         except ValueError:
             msg = f'{path}:{number}: the stamp {fields[0]!r} is not a number'
-            raise InputError(msg) from None
+            raise SequenceError(msg) from None
     return out
