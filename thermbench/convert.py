@@ -18,7 +18,7 @@ import platform
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,7 @@ from thermbench.io.messages import (
     stamp_ns,
     to_rgb,
 )
+from thermbench.io.options import ConvertOptions, check_fields
 from thermbench.io.paths import check_output_apart
 from thermbench.io.topics import TopicChoice, choose_topics
 from thermbench.io.tum import SequenceWriter, WorkPool, staging_paths
@@ -57,75 +58,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-DepthSource = Literal['sensor', 'model', 'none']
-ImageSource = Literal['thermal', 'rgb']
-
-
-@dataclass(frozen=True)
-class ConvertOptions:
-    """How to convert a bag (every field has the CLI flag of the same name).
-
-    Attributes:
-        image: The stream ORB-SLAM3 sees: ``thermal`` (refined to 8 bit) or ``rgb`` (the
-            colour camera as recorded, for the RGB-D baseline the thermal run is compared
-            with; depth, ground truth and settings then follow the colour camera).
-        thermal_topic: Thermal image topic; None picks it automatically.
-        rgb_topic: Colour image topic (``image = rgb``); None picks it automatically.
-        depth_topic: Depth image topic; None picks it automatically.
-        gt_topic: Ground-truth topic; None picks it, ``none`` leaves it out.
-        gt_frame: The frame a PoseStamped ground truth describes; None takes the root of
-            the tf_static tree the thermal camera hangs from (the mocap body).
-        stamp: ``header`` (the message's header stamp) or ``bag`` (receive time).
-        start_s: Skip what comes before this many seconds from the bag's start.
-        end_s: Stop this many seconds from the bag's start.
-        every: Keep every N-th thermal frame.
-        max_dt: Largest thermal-depth stamp difference of a pair (seconds).
-        refine: Refiner chain (``thermbench.thermal.refine``), or ``model``: the refined
-            output (T-RefNet) of ``refine_model``, else of ``model``; ``model+STEPS``
-            applies classical 8-bit steps (``clahe``, ``gaussian``...) after it.
-        colormap: Colour-map the refined image (e.g. ``inferno``); None keeps it gray.
-        depth: ``sensor`` (re-projected RGB-D depth), ``model`` (predicted from thermal by
-            ``model``; sensor depth, when the bag has it, goes to ``depth_gt/``) or ``none``.
-        model: ONNX depth model: a file or a bundled model's name; None: the bundled default.
-        refine_model: A separate model for ``refine = model`` (None: ``model``).
-        model_provider: onnxruntime provider: ``cpu``, ``cuda`` or ``auto``.
-        model_threads: onnxruntime threads (None: its default).
-        model_reset_gap_s: A gap between frames longer than this resets the model's state.
-        depth_factor: Depth PNG value per metre.
-        intrinsics: ROS camera_calibration YAML for the thermal camera (overrides
-            camera_info).
-        extrinsics: ``T_thermal_depth`` (YAML/JSON), overriding tf_static.
-        keep_raw: Also write the 16-bit raw frames (``thermal_raw/``).
-        salvage: Read a truncated MCAP up to the break.
-        workers: PNG encoding threads.
-
-    """
-
-    image: ImageSource = 'thermal'
-    thermal_topic: str | None = None
-    rgb_topic: str | None = None
-    depth_topic: str | None = None
-    gt_topic: str | None = None
-    gt_frame: str | None = None
-    stamp: Literal['header', 'bag'] = 'header'
-    start_s: float | None = None
-    end_s: float | None = None
-    every: int = 1
-    max_dt: float = 0.02
-    refine: str = DEFAULT_REFINE
-    colormap: str | None = None
-    depth: DepthSource = 'sensor'
-    model: str | None = None
-    refine_model: str | None = None
-    model_provider: str = 'cpu'
-    model_threads: int | None = None
-    model_reset_gap_s: float = 0.5
-    depth_factor: float = 5000.0
-    intrinsics: Path | None = None
-    extrinsics: Path | None = None
-    keep_raw: bool = False
-    salvage: bool = False
-    workers: int = 2
+# ConvertOptions is defined in io/options.py (light enough for --help) and exported here.
+__all__ = ['MODEL', 'ConvertOptions', 'ConvertReport', 'ImageStage', 'convert_bag']
 
 
 @dataclass
@@ -590,18 +524,8 @@ def _model_report(*models: DepthModel | None) -> dict[str, Any] | None:
 
 
 def _check_options(opts: ConvertOptions) -> None:
-    if opts.every < 1:
-        msg = f'--every must be 1 or more, got {opts.every}'
-        raise InputError(msg)
-    if not opts.max_dt > 0:
-        msg = f'--max-dt must be a positive number of seconds, got {opts.max_dt}'
-        raise InputError(msg)
-    if not opts.depth_factor > 0:
-        msg = f'--depth-factor must be positive, got {opts.depth_factor}'
-        raise InputError(msg)
-    if opts.image not in ('thermal', 'rgb'):
-        msg = f'--image {opts.image!r}: choose thermal or rgb'
-        raise InputError(msg)
+    """Each field by its own choices and rule (``io.options``), then the rules across fields."""
+    check_fields(opts)
     if opts.image == 'rgb':
         thermal_only = [
             flag
@@ -618,24 +542,6 @@ def _check_options(opts: ConvertOptions) -> None:
                 f'{", ".join(thermal_only)} only apply to thermal images; drop them with '
                 '--image rgb (the colour frames go to ORB-SLAM3 as recorded)'
             )
-            raise InputError(msg)
-    if opts.depth not in ('sensor', 'model', 'none'):
-        msg = f'--depth {opts.depth!r}: choose sensor, model or none'
-        raise InputError(msg)
-    if opts.model_provider not in ('cpu', 'cuda', 'auto'):
-        msg = f'--model-provider {opts.model_provider!r}: choose cpu, cuda or auto'
-        raise InputError(msg)
-    if not opts.model_reset_gap_s > 0:
-        msg = (
-            f'--model-reset-gap must be a positive number of seconds, got {opts.model_reset_gap_s}'
-        )
-        raise InputError(msg)
-    if opts.stamp not in ('header', 'bag'):
-        msg = f'--stamp {opts.stamp!r}: choose header or bag'
-        raise InputError(msg)
-    for name, value in (('--start', opts.start_s), ('--end', opts.end_s)):
-        if value is not None and not (value >= 0):
-            msg = f'{name} must be seconds from the bag start (0 or more), got {value}'
             raise InputError(msg)
     if opts.start_s is not None and opts.end_s is not None and opts.end_s <= opts.start_s:
         msg = f'--end {opts.end_s} must come after --start {opts.start_s}'

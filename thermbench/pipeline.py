@@ -30,7 +30,7 @@ import re
 import shutil
 import time
 import tomllib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, get_args
 
@@ -49,14 +49,13 @@ from thermbench.evaluation.trajectory import (
     ate_session,
     read_tum,
 )
+from thermbench.io.options import schema, specs
 from thermbench.io.paths import check_output_apart, write_atomic
 from thermbench.sim import SCENARIOS, SimOptions, simulate
 from thermbench.slam.run import run_slam
 from thermbench.thermal.refine import parse_refiner
 
 log = logging.getLogger(__name__)
-
-_CONVERT_KEYS = {f.name: f.type for f in fields(ConvertOptions)}
 
 #: Every table, its keys and their types (``str`` paths are resolved against the file).
 SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
@@ -70,32 +69,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         'seed': (int,),
         'format': (str,),
     },
-    'convert': {
-        'image': (str,),
-        'thermal_topic': (str,),
-        'rgb_topic': (str,),
-        'depth_topic': (str,),
-        'gt_topic': (str,),
-        'gt_frame': (str,),
-        'stamp': (str,),
-        'start_s': (int, float),
-        'end_s': (int, float),
-        'every': (int,),
-        'max_dt': (int, float),
-        'refine': (str,),
-        'colormap': (str,),
-        'depth': (str,),
-        'model': (str,),
-        'refine_model': (str,),
-        'model_provider': (str,),
-        'model_threads': (int,),
-        'model_reset_gap_s': (int, float),
-        'depth_factor': (int, float),
-        'intrinsics': (str,),
-        'extrinsics': (str,),
-        'keep_raw': (bool,),
-        'workers': (int,),
-    },
+    'convert': schema(ConvertOptions),  # its fields: the flags of thermbench convert bag
     'slam': {
         'backend': (str,),
         'mode': (str,),
@@ -118,8 +92,7 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
 }
 _PATH_KEYS = {
     ('input', 'bag'),
-    ('convert', 'intrinsics'),
-    ('convert', 'extrinsics'),
+    *(('convert', s.name) for s in specs(ConvertOptions) if s.kind is Path),
     ('slam', 'settings'),
     ('slam', 'vocab'),
     ('slam', 'orbslam3_bin'),
@@ -492,7 +465,7 @@ def _check_convert(pipe: Pipeline) -> ConvertOptions:
     from thermbench.depth.registry import resolve_model
 
     conv: dict[str, Any] = pipe.table('convert')
-    for key in ('intrinsics', 'extrinsics'):
+    for key in (s.name for s in specs(ConvertOptions) if s.kind is Path):
         if key in conv:
             conv[key] = Path(conv[key])
             if not conv[key].is_file():

@@ -1,0 +1,328 @@
+"""A stage's options as one dataclass: flags, pipeline keys and checks come from its fields.
+
+Each field of an options dataclass carries ``meta(...)`` metadata (help text, flag name,
+metavar, a rule), and its type gives the rest: a ``Literal`` is the choices, ``bool`` a
+switch, ``X | None`` an optional value. ``cli/convert.py`` builds ``thermbench convert
+bag``'s flags from it, ``pipeline.SCHEMA['convert']`` is ``schema(ConvertOptions)`` and
+``convert_bag`` checks its options with ``check_fields``, so that a new option is one field.
+
+``ConvertOptions`` lives here, not in ``convert.py``, because the CLI reads it to register
+its flags and ``convert.py`` imports numpy, OpenCV, rosbags and scipy: ``--help`` must not
+pay for them. This module imports nothing beyond the standard library and ``errors``.
+"""
+
+from __future__ import annotations
+
+import types
+import typing
+from dataclasses import MISSING, Field, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin
+
+from thermbench.errors import InputError
+
+if typing.TYPE_CHECKING:
+    from collections.abc import Callable
+
+DepthSource = Literal['sensor', 'model', 'none']
+ImageSource = Literal['thermal', 'rgb']
+Stamp = Literal['header', 'bag']
+Provider = Literal['cpu', 'cuda', 'auto']
+
+
+@dataclass(frozen=True)
+class Option:
+    """What a field shows and requires beyond its type and default.
+
+    Attributes:
+        help: The flag's help text (argparse's ``%(default)s`` and friends expand).
+        flag: The CLI flag; None: ``--`` and the field's name with dashes.
+        metavar: The flag's metavar; None: argparse's own.
+        rule: ``(test, words)``: a value (not None) the test refuses is one error,
+            ``FLAG words, got VALUE``.
+
+    """
+
+    help: str | None = None
+    flag: str | None = None
+    metavar: str | None = None
+    rule: tuple[Callable[[Any], bool], str] | None = None
+
+
+def meta(**option: Any) -> dict[str, Option]:
+    """A field's metadata: ``field(default=..., metadata=meta(help=...))``."""
+    return {'option': Option(**option)}
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One field, resolved: everything a flag, a pipeline key and a check need."""
+
+    name: str
+    flag: str
+    kind: type  # str, int, float, bool or Path: the value's type without None
+    choices: tuple[str, ...] | None
+    default: Any
+    option: Option
+
+
+def specs(cls: type) -> list[Spec]:
+    """Every field of an options dataclass, in field order."""
+    hints = typing.get_type_hints(cls)
+    out = []
+    for f in fields(cls):
+        meta: Option = f.metadata.get('option', Option())
+        kind, choices = _kind(hints[f.name])
+        out.append(
+            Spec(
+                name=f.name,
+                flag=meta.flag or '--' + f.name.replace('_', '-'),
+                kind=kind,
+                choices=choices,
+                default=_default(f),
+                option=meta,
+            )
+        )
+    return out
+
+
+def schema(cls: type) -> dict[str, tuple[type, ...]]:
+    """The pipeline table of an options dataclass: key -> accepted TOML value types."""
+    toml: dict[type, tuple[type, ...]] = {float: (int, float), Path: (str,)}
+    return {s.name: toml.get(s.kind, (s.kind,)) for s in specs(cls)}
+
+
+def check_fields(options: object) -> None:
+    """Refuse a value outside its field's choices or against its rule, in the flag's words.
+
+    Raises:
+        InputError: The first field (in field order) whose value is refused.
+
+    """
+    for s in specs(type(options)):
+        value = getattr(options, s.name)
+        if value is None:
+            continue
+        if s.choices is not None and value not in s.choices:
+            *head, last = s.choices
+            msg = f'{s.flag} {value!r}: choose {", ".join(head)} or {last}'
+            raise InputError(msg)
+        if s.option.rule is not None and not s.option.rule[0](value):
+            msg = f'{s.flag} {s.option.rule[1]}, got {value}'
+            raise InputError(msg)
+
+
+def _kind(hint: Any) -> tuple[type, tuple[str, ...] | None]:
+    if get_origin(hint) in (Union, types.UnionType):
+        (hint,) = [a for a in get_args(hint) if a is not type(None)]
+    if get_origin(hint) is Literal:
+        return str, tuple(get_args(hint))
+    return hint, None
+
+
+def _default(f: Field[Any]) -> Any:
+    if f.default is MISSING:
+        msg = f'option {f.name} has no default'
+        raise TypeError(msg)
+    return f.default
+
+
+def _positive(value: float) -> bool:
+    return value > 0  # False for NaN
+
+
+def _at_least_one(value: int) -> bool:
+    return value >= 1
+
+
+def _not_negative(value: float) -> bool:
+    return value >= 0  # False for NaN
+
+
+_FROM_START = (_not_negative, 'must be seconds from the bag start (0 or more)')
+_SECONDS = (_positive, 'must be a positive number of seconds')
+
+#: ``thermal.refine.DEFAULT_REFINE`` (io sits below thermal; tests/test_stage_schema pins it).
+DEFAULT_REFINE = 'temporal'
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    """How to convert a bag: ``thermbench convert bag``'s flags and ``[convert]``'s keys.
+
+    Each field is the flag of the same name with dashes (``--start`` for ``start_s``,
+    ``--model-reset-gap`` for ``model_reset_gap_s``) and the ``[convert]`` key of the
+    same name.
+
+    Attributes:
+        image: The stream ORB-SLAM3 sees: ``thermal`` (refined to 8 bit) or ``rgb`` (the
+            colour camera as recorded, for the RGB-D baseline the thermal run is compared
+            with; depth, ground truth and settings then follow the colour camera).
+        thermal_topic: Thermal image topic; None picks it automatically.
+        rgb_topic: Colour image topic (``image = rgb``); None picks it automatically.
+        depth_topic: Depth image topic; None picks it automatically.
+        gt_topic: Ground-truth topic; None picks it, ``none`` leaves it out.
+        gt_frame: The frame a PoseStamped ground truth describes; None takes the root of
+            the tf_static tree the thermal camera hangs from (the mocap body).
+        stamp: ``header`` (the message's header stamp) or ``bag`` (receive time).
+        start_s: Skip what comes before this many seconds from the bag's start.
+        end_s: Stop this many seconds from the bag's start.
+        every: Keep every N-th thermal frame.
+        max_dt: Largest thermal-depth stamp difference of a pair (seconds).
+        refine: Refiner chain (``thermbench.thermal.refine``), or ``model``: the refined
+            output (T-RefNet) of ``refine_model``, else of ``model``; ``model+STEPS``
+            applies classical 8-bit steps (``clahe``, ``gaussian``...) after it.
+        colormap: Colour-map the refined image (e.g. ``inferno``); None keeps it gray.
+        depth: ``sensor`` (re-projected RGB-D depth), ``model`` (predicted from thermal by
+            ``model``; sensor depth, when the bag has it, goes to ``depth_gt/``) or ``none``.
+        model: ONNX depth model: a file or a bundled model's name; None: the bundled default.
+        refine_model: A separate model for ``refine = model`` (None: ``model``).
+        model_provider: onnxruntime provider: ``cpu``, ``cuda`` or ``auto``.
+        model_threads: onnxruntime threads (None: its default).
+        model_reset_gap_s: A gap between frames longer than this resets the model's state.
+        depth_factor: Depth PNG value per metre.
+        intrinsics: ROS camera_calibration YAML for the thermal camera (overrides
+            camera_info).
+        extrinsics: ``T_thermal_depth`` (YAML/JSON), overriding tf_static.
+        keep_raw: Also write the 16-bit raw frames (``thermal_raw/``).
+        salvage: Read a truncated MCAP up to the break.
+        workers: PNG encoding threads.
+
+    """
+
+    image: ImageSource = field(
+        default='thermal',
+        metadata=meta(
+            help='the stream ORB-SLAM3 sees: thermal, refined (default), or the colour camera '
+            'as recorded (the RGB-D baseline; depth and ground truth follow that camera)',
+        ),
+    )
+    thermal_topic: str | None = field(default=None, metadata=meta(metavar='TOPIC'))
+    rgb_topic: str | None = field(
+        default=None, metadata=meta(metavar='TOPIC', help='colour topic (with --image rgb)')
+    )
+    depth_topic: str | None = field(default=None, metadata=meta(metavar='TOPIC'))
+    gt_topic: str | None = field(
+        default=None, metadata=meta(metavar='TOPIC', help="ground truth; 'none' leaves it out")
+    )
+    gt_frame: str | None = field(
+        default=None,
+        metadata=meta(
+            metavar='FRAME',
+            help='the tf frame a PoseStamped ground truth tracks (default: the '
+            'root of the tf_static tree above the thermal camera)',
+        ),
+    )
+    stamp: Stamp = field(
+        default='header', metadata=meta(help='header stamps (default) or bag receive times')
+    )
+    start_s: float | None = field(
+        default=None,
+        metadata=meta(
+            flag='--start', metavar='S', help='seconds from the bag start', rule=_FROM_START
+        ),
+    )
+    end_s: float | None = field(
+        default=None,
+        metadata=meta(
+            flag='--end', metavar='S', help='seconds from the bag start', rule=_FROM_START
+        ),
+    )
+    every: int = field(
+        default=1,
+        metadata=meta(
+            metavar='N',
+            help='keep every N-th thermal frame',
+            rule=(_at_least_one, 'must be 1 or more'),
+        ),
+    )
+    max_dt: float = field(
+        default=0.02,
+        metadata=meta(
+            metavar='S',
+            help='largest thermal-depth stamp difference (default %(default)s)',
+            rule=_SECONDS,
+        ),
+    )
+    refine: str = field(
+        default=DEFAULT_REFINE,
+        metadata=meta(
+            metavar='METHOD[+METHOD]',
+            help="refinement chain (default %(default)s), or model: the ONNX model's "
+            'refined output (T-RefNet).',  # cli/convert.py appends the methods
+        ),
+    )
+    colormap: str | None = field(
+        default=None, metadata=meta(metavar='NAME', help='colour-map the refined image')
+    )
+    depth: DepthSource = field(
+        default='sensor',
+        metadata=meta(
+            help='sensor: RGB-D depth re-projected into the thermal camera; model: predicted '
+            'from thermal by an ONNX model (the sensor depth, if recorded, goes to depth_gt/)',
+        ),
+    )
+    model: str | None = field(
+        default=None,
+        metadata=meta(
+            metavar='FILE|NAME',
+            help='the ONNX model for --depth model / --refine model: a file or a bundled '
+            "model's name (default: the bundled default; see thermbench model list)",
+        ),
+    )
+    refine_model: str | None = field(
+        default=None,
+        metadata=meta(
+            metavar='FILE|NAME', help='a separate refinement-only model for --refine model'
+        ),
+    )
+    model_provider: Provider = field(
+        default='cpu',
+        metadata=meta(
+            help='onnxruntime provider (default %(default)s; auto takes CUDA when offered)'
+        ),
+    )
+    model_threads: int | None = field(
+        default=None, metadata=meta(metavar='N', help='onnxruntime threads (default: its own)')
+    )
+    model_reset_gap_s: float = field(
+        default=0.5,
+        metadata=meta(
+            flag='--model-reset-gap',
+            metavar='S',
+            help='a gap between frames longer than this resets the recurrent state '
+            '(default %(default)s)',
+            rule=_SECONDS,
+        ),
+    )
+    depth_factor: float = field(
+        default=5000.0,
+        metadata=meta(
+            help='depth PNG value per metre (default %(default)g, as TUM)',
+            rule=(_positive, 'must be positive'),
+        ),
+    )
+    intrinsics: Path | None = field(
+        default=None,
+        metadata=meta(
+            metavar='FILE',
+            help='image camera calibration (ROS camera_calibration YAML), when '
+            'the bag has no camera_info',
+        ),
+    )
+    extrinsics: Path | None = field(
+        default=None,
+        metadata=meta(
+            metavar='FILE',
+            help='T_thermal_depth (YAML/JSON translation + rotation), instead of tf_static',
+        ),
+    )
+    keep_raw: bool = field(
+        default=False, metadata=meta(help='also write the 16-bit frames to thermal_raw/')
+    )
+    salvage: bool = field(
+        default=False, metadata=meta(help='read a truncated MCAP up to the break')
+    )
+    workers: int = field(
+        default=2, metadata=meta(help='PNG encoding threads (default %(default)s)')
+    )
