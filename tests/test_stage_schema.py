@@ -65,8 +65,12 @@ def test_every_convert_option_is_a_flag_of_convert_bag(spec: Spec, tmp_path: Pat
     assert _cli_options(argv) == replace(ConvertOptions(), **{spec.name: value})
 
 
-def test_the_convert_table_has_exactly_the_dataclass_fields() -> None:
+def test_the_stage_tables_have_exactly_the_dataclass_fields() -> None:
     assert list(SCHEMA['convert']) == [f.name for f in fields(ConvertOptions)]
+    assert set(SCHEMA['slam']) == {s.key for s in specs(SlamStage)}
+    assert set(SCHEMA['evaluate']) == {f.name for f in fields(EvaluateStage)}
+    assert SCHEMA['slam']['set'] == (list,)
+    assert SCHEMA['slam']['timeout'] == (int, float)
     assert SCHEMA['convert']['salvage'] == (bool,)
     assert SCHEMA['convert']['max_dt'] == (int, float)
     assert SCHEMA['convert']['intrinsics'] == (str,)
@@ -161,21 +165,26 @@ def _docs_rows(table: str) -> dict[str, list[str]]:
     return rows
 
 
-def test_the_docs_convert_table_states_each_fields_type_and_default() -> None:
+@pytest.mark.parametrize(
+    ('table', 'stage'),
+    [('convert', ConvertOptions), ('slam', SlamStage), ('evaluate', EvaluateStage)],
+)
+def test_the_docs_table_states_each_fields_type_and_default(table: str, stage: type) -> None:
     words = {
         (str,): 'string',
         (int,): 'integer',
         (int, float): 'integer or float',
         (bool,): 'boolean',
+        (list,): 'list of strings',
     }
-    rows = _docs_rows('convert')
-    assert list(rows) == [s.name for s in SPECS]
-    for spec in SPECS:
-        kind, default, _meaning = rows[spec.name]
-        expected = words[SCHEMA['convert'][spec.name]] + (' (path)' if spec.kind is Path else '')
-        assert kind == expected, spec.name
+    rows = _docs_rows(table)
+    assert set(rows) == set(SCHEMA[table])
+    for spec in specs(stage):
+        kind, default, _meaning = rows[spec.key]
+        expected = words[SCHEMA[table][spec.key]] + (' (path)' if spec.kind is Path else '')
+        assert kind == expected, spec.key
         if spec.default is not None:
-            assert default == f'`{json.dumps(spec.default)}`', spec.name
+            assert json.loads(default.strip('`')) == spec.default, spec.key
 
 
 def test_slam_and_evaluate_keys_each_feed_an_argument_of_the_function_they_call(

@@ -49,13 +49,43 @@ from thermbench.evaluation.trajectory import (
     ate_session,
     read_tum,
 )
-from thermbench.io.options import schema, specs
+from thermbench.io.options import from_table, meta, schema, specs
 from thermbench.io.paths import check_output_apart, write_atomic
 from thermbench.sim import SCENARIOS, SimOptions, simulate
 from thermbench.slam.run import run_slam
 from thermbench.thermal.refine import parse_refiner
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class SlamStage:
+    """``[slam]``, checked: the arguments of ``run_slam`` (``SCHEMA['slam']`` is made from it).
+
+    Each field is the ``run_slam`` argument of its name and the ``[slam]`` key of its name,
+    or of its ``key``; a key the file leaves out takes the field's default.
+    """
+
+    backend: str = 'embedded'
+    mode: str = 'rgbd'
+    runs: int = 3
+    jobs: int = 2
+    timeout_s: float = field(default=600.0, metadata=meta(key='timeout'))
+    settings: Path | None = None
+    overrides: list[str] = field(default_factory=list, metadata=meta(key='set'))
+    vocabulary: Path | None = field(default=None, metadata=meta(key='vocab'))
+    orbslam3_bin: Path | None = None
+
+
+@dataclass(frozen=True)
+class EvaluateStage:
+    """``[evaluate]``, checked: the arguments of ``ate_session`` (as ``SlamStage``)."""
+
+    align: str = 'se3'
+    max_dt: float = MAX_DT_S
+    delta: float = 1.0
+    delta_unit: str = 'm'
+
 
 #: Every table, its keys and their types (``str`` paths are resolved against the file).
 SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
@@ -70,32 +100,19 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
         'format': (str,),
     },
     'convert': schema(ConvertOptions),  # its fields: the flags of thermbench convert bag
-    'slam': {
-        'backend': (str,),
-        'mode': (str,),
-        'runs': (int,),
-        'jobs': (int,),
-        'set': (list,),
-        'settings': (str,),
-        'vocab': (str,),
-        'timeout': (int, float),
-        'orbslam3_bin': (str,),
-    },
-    'evaluate': {
-        'align': (str,),
-        'max_dt': (int, float),
-        'delta': (int, float),
-        'delta_unit': (str,),
-    },
+    'slam': schema(SlamStage),
+    'evaluate': schema(EvaluateStage),
     'regress': {},  # metric -> { better, tolerance, relative }, checked in regress.py
     'suite': {'pipelines': (list,)},  # a file that stands for the pipeline files it lists
 }
 _PATH_KEYS = {
     ('input', 'bag'),
-    *(('convert', s.name) for s in specs(ConvertOptions) if s.kind is Path),
-    ('slam', 'settings'),
-    ('slam', 'vocab'),
-    ('slam', 'orbslam3_bin'),
+    *(
+        (table, s.key)
+        for table, stage in (('convert', ConvertOptions), ('slam', SlamStage))
+        for s in specs(stage)
+        if s.kind is Path
+    ),
 }
 
 
@@ -326,31 +343,6 @@ _MODES = ('rgbd', 'mono')
 
 
 @dataclass(frozen=True)
-class SlamStage:
-    """``[slam]``, checked: the arguments of ``run_slam``."""
-
-    backend: str
-    mode: str
-    runs: int
-    jobs: int
-    timeout_s: float
-    settings: Path | None
-    overrides: list[str]
-    vocabulary: Path | None
-    orbslam3_bin: Path | None
-
-
-@dataclass(frozen=True)
-class EvaluateStage:
-    """``[evaluate]``, checked: the arguments of ``ate_session``."""
-
-    align: str
-    max_dt: float
-    delta: float
-    delta_unit: str
-
-
-@dataclass(frozen=True)
 class Plan:
     """A pipeline whose every stage was checked before any of them runs.
 
@@ -491,18 +483,7 @@ def _check_slam(pipe: Pipeline, convert: ConvertOptions) -> SlamStage:
     from thermbench.slam.binary import resolve_executable
     from thermbench.slam.settings import apply_overrides
 
-    slam = pipe.table('slam')
-    stage = SlamStage(
-        backend=str(slam.get('backend', 'embedded')),
-        mode=str(slam.get('mode', 'rgbd')),
-        runs=int(slam.get('runs', 3)),
-        jobs=int(slam.get('jobs', 2)),
-        timeout_s=float(slam.get('timeout', 600)),
-        settings=Path(slam['settings']) if 'settings' in slam else None,
-        overrides=list(slam.get('set', [])),
-        vocabulary=Path(slam['vocab']) if 'vocab' in slam else None,
-        orbslam3_bin=Path(slam['orbslam3_bin']) if 'orbslam3_bin' in slam else None,
-    )
+    stage = from_table(SlamStage, pipe.table('slam'))
     if stage.backend not in _BACKENDS:
         raise _bad(pipe, 'slam', f'backend {stage.backend!r}: one of {", ".join(_BACKENDS)}')
     if stage.mode not in _MODES:
@@ -532,13 +513,7 @@ def _check_slam(pipe: Pipeline, convert: ConvertOptions) -> SlamStage:
 
 
 def _check_evaluate(pipe: Pipeline) -> EvaluateStage:
-    ev = pipe.table('evaluate')
-    stage = EvaluateStage(
-        align=str(ev.get('align', 'se3')),
-        max_dt=float(ev.get('max_dt', MAX_DT_S)),
-        delta=float(ev.get('delta', 1.0)),
-        delta_unit=str(ev.get('delta_unit', 'm')),
-    )
+    stage = from_table(EvaluateStage, pipe.table('evaluate'))
     if stage.align not in ALIGNMENTS:
         raise _bad(pipe, 'evaluate', f'align {stage.align!r}: one of {", ".join(ALIGNMENTS)}')
     units = get_args(DeltaUnit)

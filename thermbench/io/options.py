@@ -17,7 +17,7 @@ import types
 import typing
 from dataclasses import MISSING, Field, dataclass, field, fields
 from pathlib import Path
-from typing import Any, Literal, Union, get_args, get_origin
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin
 
 from thermbench.errors import InputError
 
@@ -28,6 +28,7 @@ DepthSource = Literal['sensor', 'model', 'none']
 ImageSource = Literal['thermal', 'rgb']
 Stamp = Literal['header', 'bag']
 Provider = Literal['cpu', 'cuda', 'auto']
+T = TypeVar('T')
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class Option:
     Attributes:
         help: The flag's help text (argparse's ``%(default)s`` and friends expand).
         flag: The CLI flag; None: ``--`` and the field's name with dashes.
+        key: The pipeline key; None: the field's name.
         metavar: The flag's metavar; None: argparse's own.
         rule: ``(test, words)``: a value (not None) the test refuses is one error,
             ``FLAG words, got VALUE``.
@@ -45,6 +47,7 @@ class Option:
 
     help: str | None = None
     flag: str | None = None
+    key: str | None = None
     metavar: str | None = None
     rule: tuple[Callable[[Any], bool], str] | None = None
 
@@ -60,7 +63,8 @@ class Spec:
 
     name: str
     flag: str
-    kind: type  # str, int, float, bool or Path: the value's type without None
+    key: str
+    kind: type  # str, int, float, bool, Path or list: the value's type without None
     choices: tuple[str, ...] | None
     default: Any
     option: Option
@@ -77,6 +81,7 @@ def specs(cls: type) -> list[Spec]:
             Spec(
                 name=f.name,
                 flag=meta.flag or '--' + f.name.replace('_', '-'),
+                key=meta.key or f.name,
                 kind=kind,
                 choices=choices,
                 default=_default(f),
@@ -89,7 +94,23 @@ def specs(cls: type) -> list[Spec]:
 def schema(cls: type) -> dict[str, tuple[type, ...]]:
     """The pipeline table of an options dataclass: key -> accepted TOML value types."""
     toml: dict[type, tuple[type, ...]] = {float: (int, float), Path: (str,)}
-    return {s.name: toml.get(s.kind, (s.kind,)) for s in specs(cls)}
+    return {s.key: toml.get(s.kind, (s.kind,)) for s in specs(cls)}
+
+
+def from_table(cls: type[T], table: dict[str, Any]) -> T:
+    """``cls`` from a pipeline table already checked against ``schema(cls)``.
+
+    Keys are mapped to fields, paths become ``Path`` and numbers ``float`` where the field
+    is a float; an absent key takes the field's default.
+    """
+    convert: dict[type, Callable[[Any], Any]] = {Path: Path, float: float, list: list}
+    return cls(
+        **{s.name: convert.get(s.kind, _same)(table[s.key]) for s in specs(cls) if s.key in table}
+    )
+
+
+def _same(value: Any) -> Any:
+    return value
 
 
 def check_fields(options: object) -> None:
@@ -117,10 +138,14 @@ def _kind(hint: Any) -> tuple[type, tuple[str, ...] | None]:
         (hint,) = [a for a in get_args(hint) if a is not type(None)]
     if get_origin(hint) is Literal:
         return str, tuple(get_args(hint))
+    if get_origin(hint) is list:
+        return list, None
     return hint, None
 
 
 def _default(f: Field[Any]) -> Any:
+    if f.default_factory is not MISSING:
+        return f.default_factory()
     if f.default is MISSING:
         msg = f'option {f.name} has no default'
         raise TypeError(msg)
