@@ -286,3 +286,66 @@ def test_malformed_associations_are_refused(tmp_path: Path) -> None:
         read_associations(path)
     path.write_text('# a comment, as associate.py allows\n1.0,rgb/1.png,1.01,depth/1.png\n')
     assert read_associations(path)[0].depth_stamp_s == 1.01
+
+
+# --- one set of TUM rules: the sequence's reader and the evaluation's ------------------
+
+_SHARED = {
+    'seven columns': ('1 0 0 0 0 0 0 1\n2 0 0 0 0 0 1\n', ':2: expected 8 columns'),
+    'not a number': ('1 0 0 0 0 0 0 1\n2 a 0 0 0 0 0 1\n', ":2: not a number in '2 a"),
+    'infinite': ('1 0 0 0 0 0 0 1\n2 inf 0 0 0 0 0 1\n', ':2: NaN or infinite value'),
+    'nan then seven': ('1 nan 0 0 0 0 0 1\n2 0 0 0 0 0 1\n', ':2: expected 8 columns'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(_SHARED))
+def test_the_sequence_and_evaluation_readers_refuse_a_line_alike(tmp_path: Path, case: str) -> None:
+    from thermbench.errors import TrajectoryError
+    from thermbench.evaluation.formats import read_tum
+
+    text, needle = _SHARED[case]
+    path = tmp_path / 'traj.txt'
+    path.write_text(text)
+    messages = []
+    for reader in (read_trajectory, read_tum):
+        with pytest.raises(TrajectoryError) as caught:
+            reader(path)
+        messages.append(str(caught.value))
+    assert messages[0] == messages[1] and f'{path}{needle}' in messages[0]
+
+
+def test_both_readers_read_the_same_poses_and_only_evaluation_sorts(tmp_path: Path) -> None:
+    from thermbench.evaluation.formats import read_tum
+
+    rng = np.random.default_rng(4)
+    quat = Rotation.random(5, random_state=5).as_quat()
+    lines = [
+        '\ufeff# a byte order mark and a comment',
+        *(f'{t:.6f},{x:.4f}\t{y:.4f} {z:.4f} {q[0]} {q[1]} {q[2]} {q[3]}'
+          for t, (x, y, z), q in zip([3, 1, 2, 5, 4], rng.normal(size=(5, 3)), quat, strict=True)),
+    ]  # fmt: skip
+    path = tmp_path / 'traj.txt'
+    path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    stamps, poses = read_trajectory(path)
+    assert stamps.tolist() == [3, 1, 2, 5, 4]  # file order: slam judges what was written
+    evaluated = read_tum(path)
+    order = np.argsort(stamps, kind='stable')
+    assert evaluated.stamps_s.tolist() == stamps[order].tolist()
+    assert np.array_equal(evaluated.xyz, poses[order, :3, 3])
+
+
+def test_the_evaluation_reader_is_built_on_the_sequence_rules() -> None:
+    from thermbench.evaluation import formats
+
+    assert formats.tum_values is tum.tum_values and formats.read_table is tum.read_table
+
+
+def test_training_reads_associations_with_the_sequence_reader(tmp_path: Path) -> None:
+    from thermbench.errors import SequenceError
+    from thermbench.train.data import load_sequence
+
+    seq = tmp_path / 'seq'
+    (seq / 'thermal_raw').mkdir(parents=True)
+    (seq / 'associations.txt').write_text('1.0 rgb/1.png 1.0\n')  # a line cut short
+    with pytest.raises(SequenceError, match=r'associations.txt:1: expected "t rgb_file'):
+        load_sequence(seq)

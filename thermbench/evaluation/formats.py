@@ -33,6 +33,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from thermbench.errors import TrajectoryError
 from thermbench.evaluation.choices import TrajectoryFormat
+from thermbench.io.tum import read_table, table_values, tum_values
 from thermbench.slam.runs import CAMERA_TRAJECTORY
 
 if TYPE_CHECKING:
@@ -46,7 +47,6 @@ log = logging.getLogger(__name__)
 NS_STAMP = 1e12
 #: evo's ``tf_cache_lookup_frequency`` default: a ``/tf`` chain is sampled at this rate.
 TF_LOOKUP_HZ = 10
-_SPLIT = re.compile(r'[\s,]+')
 _UNIT = re.compile(r'\[([^\]]*)\]')
 _STAMP_NAMES = {'timestamp', 'time', 't', 'stamp', 'ts', 'timestamp_ns', 'time_ns', 'time_s'}
 _POINT = 'geometry_msgs/msg/PointStamped'
@@ -191,36 +191,12 @@ def _default_name(path: Path) -> str:
 
 
 def _read_table(path: Path) -> _Table:
-    try:
-        text = path.read_text(encoding='utf-8-sig')
-    except (OSError, UnicodeDecodeError) as err:
-        msg = f'{path}: cannot read the trajectory ({err})'
-        raise TrajectoryError(msg) from None
-    rows: list[list[str]] = []
-    numbers: list[int] = []
-    last_comment: str | None = None
-    header: list[str] | None = None
-    commas = False
-    for number, line in enumerate(text.splitlines(), start=1):
-        stripped = line.strip()
-        if not stripped:
-            continue
-        if stripped.startswith('#'):
-            if not rows:
-                last_comment = stripped.lstrip('#').strip()
-            continue
-        comma = ',' in stripped
-        if not rows:
-            commas = comma  # what the first pose line is separated by
-            if last_comment is not None:
-                header = _header_names(last_comment)
-        # str.split is several times faster than the regular expression
-        rows.append([f for f in _SPLIT.split(stripped) if f] if comma else stripped.split())
-        numbers.append(number)
-    if not rows:
+    text = read_table(path, error=TrajectoryError, what=' the trajectory')
+    if not text.rows:
         msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
         raise TrajectoryError(msg)
-    return _Table(rows=rows, numbers=numbers, header=header, commas=commas)
+    header = None if text.comment is None else _header_names(text.comment)
+    return _Table(rows=text.rows, numbers=text.numbers, header=header, commas=text.commas)
 
 
 def _header_names(comment: str) -> list[str]:
@@ -246,20 +222,7 @@ def _numbers(path: Path, table: _Table, columns: int | None) -> Array:
         if len(fields) != width:
             msg = f'{path}:{number}: {len(fields)} columns where the first line has {width}'
             raise TrajectoryError(msg)
-    try:
-        return np.array(table.rows, dtype=np.float64)
-    except ValueError:
-        bad = next(i for i, r in enumerate(table.rows) if not _all_floats(r))
-        msg = f'{path}:{table.numbers[bad]}: not a number in {" ".join(table.rows[bad])!r}'
-        raise TrajectoryError(msg) from None
-
-
-def _all_floats(fields: list[str]) -> bool:
-    try:
-        [float(f) for f in fields]
-    except ValueError:
-        return False
-    return True
+    return table_values(path, table.rows, table.numbers)
 
 
 @dataclass(frozen=True)
@@ -342,16 +305,8 @@ def read_tum(
 def _tum(
     path: Path, table: _Table, *, stamp_scale: float | None, name: str | None, flag: str
 ) -> Trajectory:
-    for fields, number in zip(table.rows, table.numbers, strict=True):
-        if len(fields) != 8:
-            msg = (
-                f'{path}:{number}: expected 8 columns (timestamp tx ty tz qx qy qz qw), '
-                f'got {len(fields)}'
-            )
-            if len(fields) == 12:
-                msg += '; 12 numbers without a stamp are KITTI poses: pass --format kitti'
-            raise TrajectoryError(msg)
-    values = _numbers(path, table, 8)
+    twelve = '; 12 numbers without a stamp are KITTI poses: pass --format kitti'
+    values = tum_values(path, table.rows, table.numbers, twelve=twelve)
     return _finish(
         path,
         values[:, 0],

@@ -19,7 +19,10 @@ bounded number of frames in flight so memory stays flat however long the sequenc
 
 Trajectories are ``timestamp tx ty tz qx qy qz qw`` lines (camera-to-world), read
 tolerantly (comments, blank lines, comma or tab separators) but strictly (eight finite
-numbers per line and a unit quaternion, or an ``InputError`` naming file and line).
+numbers per line and a unit quaternion, or a ``TrajectoryError`` naming file and line).
+These are the rules every trajectory reader shares (``tum_values``): the evaluation's
+reader (``thermbench.evaluation.formats``) takes the same lines and adds evo's tolerance
+of stamps out of order, repeated and in nanoseconds.
 
 Deliberately not here: choosing frames, refining thermal images or registering depth
 (``convert`` does that and hands finished arrays to ``add``), and reading sequences for
@@ -52,7 +55,7 @@ from thermbench.geometry import matrix_to_pose, pose_matrix
 from thermbench.io.depthpng import depth_to_png
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Iterable
+    from collections.abc import Callable
     from types import TracebackType
 
     from thermbench.geometry import FloatArray
@@ -613,63 +616,164 @@ def write_trajectory(
 
 
 _SPLIT = re.compile(r'[\s,]+')
+#: What a TUM trajectory line holds, for messages.
+TUM_COLUMNS = 'timestamp tx ty tz qx qy qz qw'
 
 
-def _data_lines(
-    path: Path, error: type[InputError] = SequenceError
-) -> Iterable[tuple[int, list[str]]]:
-    """Non-comment lines of a TUM text file as fields, with 1-based line numbers.
+@dataclass(frozen=True)
+class TextTable:
+    """The data lines of a sequence text file, split into fields by the TUM tools' rules.
 
-    The TUM tools' rules: commas and tabs separate like spaces; lines starting with ``#``
-    and blank lines are skipped.
+    Commas and tabs separate like spaces; blank lines and lines starting with ``#`` are
+    skipped; a UTF-8 byte order mark is ignored.
+
+    Attributes:
+        rows: Each data line's fields.
+        numbers: Their 1-based line numbers.
+        comment: The last ``#`` line before the first data line, without the ``#`` (where
+            a CSV names its columns); None if there is none.
+        commas: Whether the first data line is comma-separated.
+
+    """
+
+    rows: list[list[str]]
+    numbers: list[int]
+    comment: str | None
+    commas: bool
+
+
+def read_table(path: Path, *, error: type[InputError] = SequenceError, what: str = '') -> TextTable:
+    """The data lines of a text file; see ``TextTable``. An empty file gives no rows.
+
+    Args:
+        path: The file.
+        error: The class raised when it cannot be read.
+        what: Said after "cannot read" in that message (e.g. ``' the trajectory'``).
+
+    Raises:
+        InputError: ``error``: unreadable, or not UTF-8 text.
+
     """
     try:
-        text = Path(path).read_text(encoding='utf-8')
+        text = Path(path).read_text(encoding='utf-8-sig')
     except (OSError, UnicodeDecodeError) as err:
-        msg = f'{path}: cannot read ({err})'
+        msg = f'{path}: cannot read{what} ({err})'
         raise error(msg) from None
+    rows: list[list[str]] = []
+    numbers: list[int] = []
+    comment: str | None = None
+    commas = False
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
-        if not stripped or stripped.startswith('#'):
+        if not stripped:
             continue
-        yield number, [f for f in _SPLIT.split(stripped) if f]
+        if stripped.startswith('#'):
+            if not rows:
+                comment = stripped.lstrip('#').strip()
+            continue
+        comma = ',' in stripped
+        if not rows:
+            commas = comma
+        # str.split is several times faster than the regular expression
+        rows.append([f for f in _SPLIT.split(stripped) if f] if comma else stripped.split())
+        numbers.append(number)
+    return TextTable(rows=rows, numbers=numbers, comment=comment if rows else None, commas=commas)
+
+
+def table_values(
+    path: Path | str,
+    rows: list[list[str]],
+    numbers: list[int],
+    *,
+    error: type[InputError] = TrajectoryError,
+) -> FloatArray:
+    """Rows of equally many fields as a float64 (N, columns) array (N = 0: shape (0, 0)).
+
+    Raises:
+        InputError: ``error``: a field that is not a number; names file and line.
+
+    """
+    if not rows:
+        return np.empty((0, 0))
+    try:
+        return np.array(rows, dtype=np.float64)
+    except ValueError:
+        bad = next((i for i, r in enumerate(rows) if not _all_floats(r)), None)
+        if bad is None:  # every field a number: the lines differ in length
+            msg = f'{path}: lines of {len(rows[0])} and of other numbers of columns'
+            raise error(msg) from None
+        msg = f'{path}:{numbers[bad]}: not a number in {" ".join(rows[bad])!r}'
+        raise error(msg) from None
+
+
+def _all_floats(fields: list[str]) -> bool:
+    try:
+        [float(f) for f in fields]
+    except ValueError:
+        return False
+    return True
+
+
+def tum_values(
+    path: Path | str, rows: list[list[str]], numbers: list[int], *, twelve: str = ''
+) -> FloatArray:
+    """TUM trajectory lines as a float64 (N, 8) array in file order: the rules every reader shares.
+
+    Eight fields per line, each a finite number. What a reader does beyond (units, order,
+    repeats, quaternion length) is its own: ``read_trajectory`` below for a sequence,
+    ``thermbench.evaluation.formats`` for evaluation.
+
+    Args:
+        path: The file, for messages.
+        rows: Its lines' fields (``TextTable.rows``).
+        numbers: Their line numbers.
+        twelve: Added to the message for a line of 12 numbers (a reader's remedy).
+
+    Raises:
+        TrajectoryError: A line without eight fields, one that is not a number, NaN or
+            infinite; names file and line.
+
+    """
+    for fields, number in zip(rows, numbers, strict=True):
+        if len(fields) != 8:
+            msg = f'{path}:{number}: expected 8 columns ({TUM_COLUMNS}), got {len(fields)}'
+            if len(fields) == 12:
+                msg += twelve
+            raise TrajectoryError(msg)
+    values = table_values(path, rows, numbers).reshape(-1, 8)
+    finite = np.isfinite(values).all(axis=1)
+    if not finite.all():
+        msg = f'{path}:{numbers[int(np.argmin(finite))]}: NaN or infinite value'
+        raise TrajectoryError(msg)
+    return values
 
 
 def read_trajectory(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Read a TUM trajectory: (N,) stamps and (N, 4, 4) camera-to-world poses, file order.
+    """Read a TUM trajectory strictly: (N,) stamps and (N, 4, 4) camera-to-world poses.
+
+    The lines as ``tum_values`` reads them, each quaternion of unit length, in file order;
+    a file without pose lines gives N = 0 (slam decides whether that is a failed run).
 
     Raises:
-        TrajectoryError: A line without exactly eight numbers, a NaN or infinite value, or a
-            quaternion far from unit length; the message names file and line.
+        TrajectoryError: Unreadable, a line without exactly eight numbers, a NaN or
+            infinite value, or a quaternion far from unit length; names file and line.
 
     """
-    stamps: list[float] = []
-    poses: list[FloatArray] = []
-    for number, fields in _data_lines(path, TrajectoryError):
-        where = f'{path}:{number}'
-        if len(fields) != 8:
-            msg = f'{where}: expected 8 columns (timestamp tx ty tz qx qy qz qw), got {len(fields)}'
-            raise TrajectoryError(msg)
-        try:
-            values = np.array([float(f) for f in fields])
-        except ValueError:
-            msg = f'{where}: not a number in {" ".join(fields)!r}'
-            raise TrajectoryError(msg) from None
-        if not np.isfinite(values).all():
-            msg = f'{where}: NaN or infinite value'
-            raise TrajectoryError(msg)
-        norm = float(np.linalg.norm(values[4:]))
-        if abs(norm - 1.0) > 1e-2:
-            msg = (
-                f'{where}: quaternion (qx qy qz qw) has length {norm:.4g}, not 1; is the '
-                'column order timestamp tx ty tz qx qy qz qw?'
-            )
-            raise TrajectoryError(msg)
-        stamps.append(float(values[0]))
-        poses.append(pose_matrix(values[1:4], values[4:] / norm))
-    if not poses:
+    table = read_table(path, error=TrajectoryError)
+    values = tum_values(path, table.rows, table.numbers)
+    if not len(values):
         return np.empty(0), np.empty((0, 4, 4))
-    return np.asarray(stamps), np.stack(poses)
+    # Row by row, as poses were always normalised: the same bits as before.
+    norms = np.array([float(np.linalg.norm(v[4:])) for v in values])
+    if (far := np.abs(norms - 1.0) > 1e-2).any():
+        bad = int(np.argmax(far))
+        msg = (
+            f'{path}:{table.numbers[bad]}: quaternion (qx qy qz qw) has length '
+            f'{norms[bad]:.4g}, not 1; is the column order {TUM_COLUMNS}?'
+        )
+        raise TrajectoryError(msg)
+    poses = [pose_matrix(v[1:4], v[4:] / n) for v, n in zip(values, norms, strict=True)]
+    return values[:, 0].copy(), np.stack(poses)
 
 
 @dataclass(frozen=True)
@@ -689,8 +793,9 @@ def read_associations(path: Path) -> list[Association]:
         SequenceError: A line that is not ``t rgb_file t depth_file``; names file and line.
 
     """
+    table = read_table(path)
     out: list[Association] = []
-    for number, fields in _data_lines(path):
+    for fields, number in zip(table.rows, table.numbers, strict=True):
         where = f'{path}:{number}'
         if len(fields) != 4:
             msg = f'{where}: expected "t rgb_file t depth_file", got {len(fields)} columns'
@@ -710,8 +815,9 @@ def read_image_list(path: Path) -> list[tuple[float, str]]:
         SequenceError: A line that is not ``timestamp filename``; names file and line.
 
     """
+    table = read_table(path)
     out: list[tuple[float, str]] = []
-    for number, fields in _data_lines(path):
+    for fields, number in zip(table.rows, table.numbers, strict=True):
         if len(fields) != 2:
             msg = f'{path}:{number}: expected "timestamp filename", got {len(fields)} columns'
             raise SequenceError(msg)

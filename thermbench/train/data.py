@@ -24,6 +24,7 @@ import numpy as np
 
 from thermbench.errors import InputError
 from thermbench.io.depthpng import DEPTH_FACTOR, read_depth_png
+from thermbench.io.tum import read_associations
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -90,7 +91,8 @@ def load_sequence(
         depth_factor: Depth PNG value per metre.
 
     Raises:
-        InputError: Not such a sequence (no associations, no raw thermal, no depth).
+        InputError: Not such a sequence (no associations, no raw thermal, no depth); a
+            malformed ``associations.txt`` line is ``io.tum``'s ``SequenceError``.
 
     """
     assoc = seq_dir / 'associations.txt'
@@ -103,13 +105,10 @@ def load_sequence(
     stamps: list[float] = []
     raws: list[F32] = []
     depths: list[F32] = []
-    for line in assoc.read_text().splitlines():
-        parts = line.split()
-        if len(parts) < 4 or line.startswith('#'):
-            continue
-        name = Path(parts[1]).name
+    for frame in read_associations(assoc):
+        name = Path(frame.rgb_file).name
         raw = _read_png(seq_dir / 'thermal_raw' / name).astype(np.float32)
-        depth = read_depth_png(seq_dir / parts[3], depth_factor, dtype=np.float32)
+        depth = read_depth_png(seq_dir / frame.depth_file, depth_factor, dtype=np.float32)
         if size is not None and (raw.shape[1], raw.shape[0]) != size:
             raw = np.asarray(cv2.resize(raw, size, interpolation=cv2.INTER_AREA), np.float32)
         if (depth.shape[1], depth.shape[0]) != (raw.shape[1], raw.shape[0]):
@@ -117,7 +116,7 @@ def load_sequence(
             depth = np.asarray(
                 cv2.resize(depth, shape, interpolation=cv2.INTER_NEAREST), np.float32
             )
-        stamps.append(float(parts[0]))
+        stamps.append(frame.rgb_stamp_s)
         raws.append(raw)
         depths.append(depth)
     if not raws:
