@@ -1,7 +1,8 @@
 """Evaluation: trajectory error (ATE, RPE, coverage) and depth error, with figures.
 
 ``formats`` reads trajectories (TUM, EuRoC, KITTI, bag topics); ``trajectory`` and
-``depth`` compute; ``plots`` draws; ``choices`` names the formats, alignments and
+``depth`` compute; ``plots`` draws; ``report`` formats results as text (Markdown tables,
+the ``ate`` table, ATE JSON and CSV); ``choices`` names the formats, alignments and
 defaults without importing evo (for ``thermbench ate --help``). None of them writes
 result files: the CLI does (``thermbench ate``, ``thermbench depth-eval``). The names
 below are loaded on first use.
