@@ -165,12 +165,10 @@ def read_only(tmp_path: Path) -> Iterator[Path]:
     folder.chmod(0o755)
 
 
-@pytest.mark.parametrize('flag', ['--json', '--csv', '--plot'])
-def test_ate_into_a_read_only_place_is_refused_before_any_work(
-    tmp_path: Path, gt_file: Path, read_only: Path, flag: str
-) -> None:
+def _ate_into(tmp_path: Path, gt_file: Path, folder: Path, flag: str) -> list[str]:
+    """``ate`` writing into ``folder``: exit 2 and one line; returns target, line, stdout."""
     est = write(tmp_path / 'est.txt', orbslam_like(make_gt(n=300), scale=1.0))
-    target = read_only / ('figs' if flag == '--plot' else 'out')
+    target = folder / ('figs' if flag == '--plot' else 'out')
     done = subprocess.run(
         [sys.executable, '-m', 'thermbench', 'ate', str(gt_file), str(est), flag, str(target)],
         capture_output=True,
@@ -180,8 +178,16 @@ def test_ate_into_a_read_only_place_is_refused_before_any_work(
     assert done.returncode == 2
     err = done.stderr.strip().splitlines()
     assert len(err) == 1 and 'Traceback' not in done.stderr
-    assert f'{target}: cannot write there' in err[0]
-    assert done.stdout == ''  # refused before the table, not after
+    return [str(target), err[0], done.stdout]
+
+
+@pytest.mark.parametrize('flag', ['--json', '--csv', '--plot'])
+def test_ate_into_a_read_only_place_is_refused_before_any_work(
+    tmp_path: Path, gt_file: Path, read_only: Path, flag: str
+) -> None:
+    target, err, out = _ate_into(tmp_path, gt_file, read_only, flag)
+    assert f'{target}: cannot write there' in err
+    assert out == ''  # refused before the table, not after
     assert list(read_only.iterdir()) == []
 
 
@@ -231,18 +237,8 @@ def full_disk(tmp_path: Path) -> Iterator[Path]:
 def test_ate_onto_a_full_disk_is_one_line_and_exit_2(
     tmp_path: Path, gt_file: Path, full_disk: Path, flag: str
 ) -> None:
-    est = write(tmp_path / 'est.txt', orbslam_like(make_gt(n=300), scale=1.0))
-    target = full_disk / ('figs' if flag == '--plot' else 'out')
-    done = subprocess.run(
-        [sys.executable, '-m', 'thermbench', 'ate', str(gt_file), str(est), flag, str(target)],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert done.returncode == 2
-    err = done.stderr.strip().splitlines()
-    assert len(err) == 1 and 'Traceback' not in done.stderr
-    assert 'No space left on device' in err[0] and 'free space' in err[0]
+    _, err, _ = _ate_into(tmp_path, gt_file, full_disk, flag)
+    assert 'No space left on device' in err and 'free space' in err
     left = sorted(p.name for p in full_disk.rglob('*'))
     assert left == [FILLER]  # no temporary file, no half-written output, no empty folder
 
