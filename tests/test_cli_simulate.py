@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from disks import tmpfs
 
 from thermbench.cli.main import main
 
@@ -95,11 +96,17 @@ def test_existing_out_is_refused_without_force(
     assert out.read_bytes()[:8] == b'#ROSBAG '
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason='root writes into read-only directories')
 def test_unwritable_directory_is_one_line(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     locked = tmp_path / 'locked'
+    if os.geteuid() == 0:
+        # Root writes through mode bits: a read-only file system stops it.
+        with tmpfs(locked, size='1m', read_only=True):
+            _fails_cleanly(
+                capsys, ['simulate', 'bright_line', str(locked / 'x.bag'), *SMALL], 'writable'
+            )
+        return
     locked.mkdir()
     locked.chmod(0o500)
     try:
