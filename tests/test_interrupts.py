@@ -191,22 +191,23 @@ def _sleeper(tmp_path: Path) -> Path:
     return exe
 
 
+def _binary_run(sequence: Path, tmp_path: Path) -> tuple[Path, subprocess.Popen[str], int]:
+    """run-slam with the sleeping stand-in, once it runs: --out, the process, its helper's pid."""
+    out = tmp_path / 'runs'
+    argv = ['run-slam', str(sequence), '--out', str(out), '--backend', 'binary']
+    proc = _start([*argv, '--orbslam3-bin', str(_sleeper(tmp_path))], tmp_path)
+    pattern = '*.partial/run_01/helper.pid'
+    _wait_for('the stand-in running', lambda: any((out / sequence.name).glob(pattern)), proc)
+    return out, proc, int(next((out / sequence.name).glob(pattern)).read_text())
+
+
 @pytest.mark.parametrize(
     ('sig', 'code'), [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=['ctrl-c', 'sigterm']
 )
 def test_an_interrupted_binary_run_ends_its_whole_process_group(
     sequence: Path, tmp_path: Path, sig: signal.Signals, code: int
 ) -> None:
-    out = tmp_path / 'runs'
-    exe = _sleeper(tmp_path)
-    argv = ['run-slam', str(sequence), '--out', str(out), '--backend', 'binary']
-    proc = _start([*argv, '--orbslam3-bin', str(exe)], tmp_path)
-    _wait_for(
-        'the stand-in running',
-        lambda: any((out / sequence.name).glob('*.partial/run_01/helper.pid')),
-        proc,
-    )
-    pid = int(next((out / sequence.name).glob('*.partial/run_01/helper.pid')).read_text())
+    out, proc, pid = _binary_run(sequence, tmp_path)
     proc.send_signal(sig)
     returncode, err = _ended(proc)
     assert returncode == code, err
@@ -218,16 +219,7 @@ def test_an_interrupted_binary_run_ends_its_whole_process_group(
 
 
 def test_sigkill_of_thermbench_takes_the_binary_along(sequence: Path, tmp_path: Path) -> None:
-    out = tmp_path / 'runs'
-    exe = _sleeper(tmp_path)
-    argv = ['run-slam', str(sequence), '--out', str(out), '--backend', 'binary']
-    proc = _start([*argv, '--orbslam3-bin', str(exe)], tmp_path)
-    _wait_for(
-        'the stand-in running',
-        lambda: any((out / sequence.name).glob('*.partial/run_01/helper.pid')),
-        proc,
-    )
-    helper = int(next((out / sequence.name).glob('*.partial/run_01/helper.pid')).read_text())
+    out, proc, helper = _binary_run(sequence, tmp_path)
     proc.kill()
     proc.wait()
     # The executable and the helper it started (as xvfb-run starts an X server) both end:
