@@ -62,6 +62,18 @@ def _no_strays(tmp_path: Path) -> Iterator[None]:
             os.kill(pid, signal.SIGKILL)
 
 
+def _rerun(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+    """The same command again, after the interrupt, without --force: it must just work."""
+    return subprocess.run(
+        [sys.executable, '-m', 'thermbench', *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=300,
+    )
+
+
 def _start(args: list[str], cwd: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(
         [sys.executable, '-m', 'thermbench', *args],
@@ -154,14 +166,7 @@ def test_an_interrupted_embedded_run_ends_its_orbslam3_children_and_a_rerun_work
     assert failed.name.endswith('.failed')
     assert not list(failed.glob('run_*/CameraTrajectory.txt'))
     assert json.loads((failed / 'session.json').read_text())['runs'] == 2  # for ate's k of n
-    rerun = subprocess.run(
-        [sys.executable, '-m', 'thermbench', *argv[:4]],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
+    rerun = _rerun(argv[:4], tmp_path)
     assert rerun.returncode == 0, rerun.stderr
     assert (session / 'latest' / 'run_01' / 'CameraTrajectory.txt').is_file()
 
@@ -262,14 +267,7 @@ def test_sigterm_during_convert_leaves_no_output_and_a_rerun_works(
     assert err.strip() == 'thermbench convert: interrupted (SIGTERM)'
     assert _gone(lambda: _naming(str(boson_bag))) == []
     assert not out.exists()  # nothing published
-    rerun = subprocess.run(
-        [sys.executable, '-m', 'thermbench', 'convert', 'bag', str(boson_bag), str(out)],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
+    rerun = _rerun(['convert', 'bag', str(boson_bag), str(out)], tmp_path)
     assert rerun.returncode == 0, rerun.stderr
     assert (out / 'associations.txt').is_file()
     assert not partial.exists()
@@ -295,13 +293,6 @@ def test_sigterm_in_the_slam_stage_of_thermbench_run_ends_orbslam3(tmp_path: Pat
     assert err.strip() == 'thermbench run: interrupted (SIGTERM)'
     assert _gone(lambda: _naming(str(sessions))) == []
     assert [p.suffix for p in sessions.iterdir()] == ['.failed']
-    rerun = subprocess.run(
-        [sys.executable, '-m', 'thermbench', *argv],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=300,
-    )
+    rerun = _rerun(argv, tmp_path)
     assert rerun.returncode == 0, rerun.stderr
     assert (sessions / 'latest' / 'run_02' / 'CameraTrajectory.txt').is_file()
