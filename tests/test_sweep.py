@@ -173,3 +173,20 @@ def test_the_cluster_table_is_checked_and_slurm_says_what_it_needs(
         err = capsys.readouterr().err
         assert err.count('\n') == 1
         assert "pip install 'thermbench[sweep,slurm]'" in err
+
+
+@pytest.mark.parametrize('command', ['run', 'regress'])
+def test_a_sweep_file_given_as_a_pipeline_says_which_commands_take_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    sweep = ROOT / 'pipelines' / 'sweep_ci.toml'
+    suite = tmp_path / 'suite.toml'
+    suite.write_text(f'[suite]\npipelines = ["{sweep}"]\n')
+    argv = [command, str(suite if command == 'regress' else sweep)]
+    if command == 'regress':
+        argv += ['--baseline', str(tmp_path / 'b.json')]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1
+    assert f'{sweep} is a sweep file ([sweep] table), not a pipeline' in err
+    assert f'thermbench sweep {sweep}' in err and f'thermbench regress {sweep}' in err

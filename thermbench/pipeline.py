@@ -122,7 +122,8 @@ def load_pipeline(
 
     Raises:
         InputError: Missing file, bad TOML, an unknown table or key, or a wrong type; the
-            message names the file, the line and the key.
+            message names the file, the line and the key. A sweep file (``[sweep]`` not
+            in ``extra``) is one line saying which commands take it.
 
     """
     text = _read_text(path)
@@ -131,6 +132,13 @@ def load_pipeline(
     except tomllib.TOMLDecodeError as err:
         msg = f'{path}: not valid TOML ({err})'
         raise InputError(msg) from None
+    if 'sweep' in data and 'sweep' not in extra:
+        msg = (
+            f'{path} is a sweep file ([sweep] table), not a pipeline: run it with thermbench '
+            f'sweep {path}, or check it against a baseline with thermbench regress {path} '
+            '--baseline FILE'
+        )
+        raise InputError(msg)
     for item in overrides or []:
         _apply_override(data, item)
     tables: dict[str, dict[str, Any]] = {}
@@ -191,6 +199,14 @@ def is_suite(path: Path) -> bool:
     """Whether a pipeline file is a suite (``[suite] pipelines = [...]``)."""
     try:
         return 'suite' in tomllib.loads(_read_text(path))
+    except (InputError, tomllib.TOMLDecodeError):
+        return False  # load_pipeline says what is wrong with it
+
+
+def is_sweep(path: Path) -> bool:
+    """Whether a pipeline file is a sweep file (a ``[sweep]`` table, ``thermbench.sweep``)."""
+    try:
+        return 'sweep' in tomllib.loads(_read_text(path))
     except (InputError, tomllib.TOMLDecodeError):
         return False  # load_pipeline says what is wrong with it
 
