@@ -22,6 +22,14 @@ baseline is an object whose ``"pipelines"`` each hold ``"metrics"``, finite numb
 every metric checked. ``--update-baseline`` records each value to ``BASELINE_DIGITS``
 significant digits, so that the file it writes is the committed file, and records nothing
 from a pipeline whose runs failed or whose metric could not be measured.
+
+A sweep file (``thermbench.sweep``) is guarded the same way (``regress_sweep``): its
+``[regress]`` applies to each cell, a cell is one entry of ``"pipelines"`` named by its
+swept values (``sweep_ci[input.bag=bright_line.bag, convert.refine=clahe]``), and its
+metrics are a pipeline's names over the cell's repeats (``sweep.cell_metrics``).
+
+Deliberately not here: running the stages (``pipeline``, ``sweep``) and the statistics of
+a trajectory (``evaluation``).
 """
 
 from __future__ import annotations
@@ -38,8 +46,10 @@ from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
 from thermbench.evaluation.report import markdown_table, number
 from thermbench.io.paths import write_atomic
-from thermbench.pipeline import DEPTH_METRICS, Plan, check_out, execute, prepare_all
+from thermbench.pipeline import DEPTH_METRICS, check_out, execute, prepare_all
 from thermbench.progress import status
+from thermbench.sweep import METRICS, cell_metrics, load_sweep, open_client, run_sweep
+from thermbench.sweep import check_out as check_sweep_out
 
 #: Significant digits of a recorded baseline value (ORB-SLAM3 varies in the third).
 BASELINE_DIGITS = 4
@@ -80,19 +90,24 @@ def _is_number(value: object) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool)
 
 
-def _rules(plan: Plan) -> dict[str, dict[str, Any]]:
-    """``[regress]``, checked against the metrics the pipeline reports."""
-    path = plan.pipe.path
-    rules = plan.pipe.table('regress')
+def _rules(
+    path: Path, rules: dict[str, Any], reported: frozenset[str], *, sweep: bool = False
+) -> dict[str, dict[str, Any]]:
+    """``[regress]``, checked against the metrics a pipeline (or each cell of a sweep) reports."""
+    what = 'a sweep reports per cell' if sweep else 'this pipeline reports'
     for metric, rule in rules.items():
-        if metric not in plan.metrics:
+        if metric not in reported:
             if metric in DEPTH_METRICS:
-                hint = 'it is measured only with [convert] depth = "model"'
-            elif close := difflib.get_close_matches(metric, sorted(plan.metrics), n=1):
+                hint = (
+                    'a sweep does not measure depth: guard it with a pipeline'
+                    if sweep
+                    else 'it is measured only with [convert] depth = "model"'
+                )
+            elif close := difflib.get_close_matches(metric, sorted(reported), n=1):
                 hint = f'did you mean {close[0]}?'
             else:
-                hint = f'it reports {", ".join(sorted(plan.metrics))}'
-            msg = f'{path}: [regress] {metric} is not a metric this pipeline reports; {hint}'
+                hint = f'it reports {", ".join(sorted(reported))}'
+            msg = f'{path}: [regress] {metric} is not a metric {what}; {hint}'
             raise InputError(msg)
         if not isinstance(rule, dict) or rule.get('better') not in ('lower', 'higher'):
             msg = (
@@ -249,7 +264,10 @@ def regress(
 
     """
     plans = prepare_all(paths, overrides)
-    rules = {plan.pipe.name: _rules(plan) for plan in plans}
+    rules = {
+        plan.pipe.name: _rules(plan.pipe.path, plan.pipe.table('regress'), plan.metrics)
+        for plan in plans
+    }
     if not update and not baseline.exists():
         msg = f'baseline {baseline} does not exist; create it with --update-baseline'
         raise InputError(msg)
@@ -268,28 +286,128 @@ def regress(
             report.errors[name] = str(err)
             status(f'regress: {name} failed')
             continue
-        report.metrics[name] = {k: result.metrics.get(k) for k in rules[name]}
-        base = {} if update else stored[name]['metrics']
-        for metric, rule in rules[name].items():
-            report.checks.append(
-                _check(name, metric, result.metrics.get(metric), base.get(metric), rule)
-            )
-        if update or 'runs_failed' not in rules[name]:
-            # In an update, the pipeline's own rule decides whether a run may have failed.
-            rule = rules[name].get('runs_failed', FAILED_RUNS_RULE) if update else FAILED_RUNS_RULE
-            runs_failed = result.metrics.get('runs_failed') or 0.0
-            failed = _check(name, 'runs_failed', runs_failed, 0.0, rule)
-            if update and not failed.passed:
-                report.errors[name] = (
-                    f'{runs_failed:.0f} of {plan.slam.runs} ORB-SLAM3 runs failed '
-                    f'({failed.message}); a baseline is measured on runs that succeed; see '
-                    f'{result.out_dir / "runs"}'
-                )
-            elif not update:
-                report.checks.append(failed)
+        _record(
+            report,
+            name,
+            result.metrics,
+            rules[name],
+            {} if update else stored[name]['metrics'],
+            update=update,
+            runs=plan.slam.runs,
+            runs_dir=result.out_dir / 'runs',
+        )
     if update:
-        _write_baseline(baseline, stored, plans, report)
+        _write_baseline(baseline, stored, {p.pipe.name: p.pipe.path for p in plans}, report)
     return report
+
+
+def regress_sweep(
+    path: Path,
+    *,
+    baseline: Path,
+    out_root: Path = Path('out/regress'),
+    update: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> RegressReport:
+    """Run a sweep file and compare each cell with ``baseline`` (or rewrite it with ``update``).
+
+    The sweep file's ``[regress]`` applies to every cell, to the metrics ``cell_metrics``
+    names as a pipeline names its own; a cell is ``NAME[KEY=VALUE, ...]`` (its swept
+    values, paths by their names) in the baseline, the table and the JUnit XML. Every run
+    is measured anew (``run_sweep(resume=False)``): an earlier sweep's records say nothing
+    of the code as it is now. The sweep, its ``[regress]``, the baseline and ``out_root``
+    are checked before the cluster starts.
+
+    Args:
+        path: The sweep file.
+        baseline: The recorded results (as ``regress``).
+        out_root: The sweep writes ``out_root/<name>/``.
+        update: Record the results as the baseline instead of checking them.
+        workers: Local cluster worker processes (``open_client``).
+        scheduler: An existing Dask scheduler's address.
+
+    Raises:
+        InputError: As ``regress``; a bad sweep file (``load_sweep``), two cells that read
+            the same, or a task that found bad input.
+        ThermbenchError: ``update`` with a cell whose runs failed or whose metric could not
+            be measured (the baseline is left as it was).
+
+    """
+    sweep = load_sweep(path)
+    table = _rules(path, sweep.cells[0].plan.pipe.table('regress'), METRICS, sweep=True)
+    names: dict[str, str] = {}
+    for cell in sweep.cells:
+        name = f'{sweep.name}[{cell.label}]'
+        if name in names.values():
+            msg = (
+                f'{path}: two cells read {name} (paths are named by their file names): give '
+                'the swept files different names'
+            )
+            raise InputError(msg)
+        names[cell.key] = name
+    rules = dict.fromkeys(names.values(), table)
+    if not update and not baseline.exists():
+        msg = f'baseline {baseline} does not exist; create it with --update-baseline'
+        raise InputError(msg)
+    stored = read_baseline(baseline, rerecorded=frozenset(rules) if update else frozenset())
+    if not update:
+        _check_covers(baseline, stored, rules)
+    out = check_sweep_out(sweep, out_root)
+    status(f'regress: sweep {sweep.name}, {len(sweep.cells)} cells x {sweep.repeats} repeats')
+    report = RegressReport()
+    client, cluster = open_client(workers=workers, scheduler=scheduler)
+    try:
+        result = run_sweep(sweep, client, out_root=out_root, resume=False)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    measured = cell_metrics(sweep, result.rows)
+    for cell in sweep.cells:
+        name = names[cell.key]
+        _record(
+            report,
+            name,
+            measured[cell.key],
+            table,
+            {} if update else stored[name]['metrics'],
+            update=update,
+            runs=sweep.repeats,
+            runs_dir=out / 'runs' / cell.key[:16],
+        )
+    if update:
+        _write_baseline(baseline, stored, dict.fromkeys(rules, path), report)
+    return report
+
+
+def _record(
+    report: RegressReport,
+    name: str,
+    measured: dict[str, float | None],
+    rules: dict[str, dict[str, Any]],
+    base: dict[str, float],
+    *,
+    update: bool,
+    runs: int,
+    runs_dir: Path,
+) -> None:
+    """Check one pipeline's (or sweep cell's) metrics against ``base`` into ``report``."""
+    report.metrics[name] = {k: measured.get(k) for k in rules}
+    for metric, rule in rules.items():
+        report.checks.append(_check(name, metric, measured.get(metric), base.get(metric), rule))
+    if update or 'runs_failed' not in rules:
+        # In an update, the pipeline's own rule decides whether a run may have failed.
+        rule = rules.get('runs_failed', FAILED_RUNS_RULE) if update else FAILED_RUNS_RULE
+        runs_failed = measured.get('runs_failed') or 0.0
+        failed = _check(name, 'runs_failed', runs_failed, 0.0, rule)
+        if update and not failed.passed:
+            report.errors[name] = (
+                f'{runs_failed:.0f} of {runs} ORB-SLAM3 runs failed ({failed.message}); a '
+                f'baseline is measured on runs that succeed; see {runs_dir}'
+            )
+        elif not update:
+            report.checks.append(failed)
 
 
 def _recorded(value: float) -> float:
@@ -304,7 +422,7 @@ def _display(path: Path) -> str:
 
 
 def _write_baseline(
-    baseline: Path, stored: dict[str, Any], plans: list[Plan], report: RegressReport
+    baseline: Path, stored: dict[str, Any], files: dict[str, Path], report: RegressReport
 ) -> None:
     problems = [f'{n}: {e}' for n, e in report.errors.items()]
     for name, metrics in report.metrics.items():
@@ -317,7 +435,6 @@ def _write_baseline(
         msg = 'not updating the baseline: ' + '; '.join(problems)
         raise ThermbenchError(msg)
     pipelines = dict(stored)
-    files = {plan.pipe.name: plan.pipe.path for plan in plans}
     for name, metrics in report.metrics.items():
         recorded = {k: _recorded(v) for k, v in metrics.items() if v is not None}
         report.metrics[name] = dict(recorded)

@@ -102,6 +102,9 @@ _SWEPT_TABLES = ('input', 'input.simulate', 'convert', 'slam', 'evaluate')
 _NOT_SWEPT = {'slam.runs', 'slam.jobs'}
 #: The per-run numbers results.csv holds (``AteResult.summary``'s, plus tracking).
 NUMBERS = ('rmse', 'mean', 'median', 'max', 'ok_fraction', 'coverage', 'rot_rmse_deg')
+#: A cell's metrics (``cell_metrics``), named as a pipeline names its own, so that one
+#: ``[regress]`` table reads the same in a pipeline file and in a sweep file.
+METRICS = frozenset({f'{n}_{s}' for n in NUMBERS for s in ('median', 'max')} | {'runs_failed'})
 BOOTSTRAP = 2000
 
 
@@ -478,8 +481,18 @@ def run_sweep(
     *,
     out_root: Path = Path('out'),
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    resume: bool = True,
 ) -> SweepResult:
     """Run every unfinished run of ``sweep`` on ``client`` and write the reports.
+
+    Args:
+        sweep: The checked sweep (``load_sweep``).
+        client: A Dask client (``open_client``).
+        out_root: Results go to ``out_root/<name>/``.
+        on_row: Called with each run's results row as it comes.
+        resume: Skip the runs an earlier sweep finished; False runs every one anew (a
+            regression check measures the code as it is now). Earlier sessions are kept
+            either way; a rerun's record replaces the earlier one.
 
     Raises:
         InputError: ``out_root`` is unusable (``check_out``) or a task found bad input.
@@ -495,6 +508,8 @@ def run_sweep(
         msg = f'--out {out_root}: cannot write {out}: {err.strerror or err}'
         raise InputError(msg) from None
     done, todo = plan_runs(sweep, out)
+    if not resume:
+        done, todo = [], [(c, k) for c in sweep.cells for k in range(1, sweep.repeats + 1)]
     tasks = _graph(sweep, out, todo)
     rows = list(done)
     try:
@@ -731,6 +746,28 @@ def cell_stats(
         ci_high=float(high),
         tracked_median=tracked_median,
     )
+
+
+def cell_metrics(sweep: Sweep, rows: Iterable[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Each cell's ``METRICS``: median and max over its ``ok`` runs, and the runs not ``ok``.
+
+    Returns:
+        Cell key to metric name to value (None where no run measured that number).
+
+    """
+    rows = list(rows)
+    out: dict[str, dict[str, Any]] = {}
+    for cell in sweep.cells:
+        mine = [r for r in rows if r['cell'] == cell.key]
+        ok = [r for r in mine if r.get('status') == 'ok']
+        metrics: dict[str, float | None] = {}
+        for n in NUMBERS:
+            values = [float(r[n]) for r in ok if r.get(n) is not None]
+            metrics[f'{n}_median'] = float(np.median(values)) if values else None
+            metrics[f'{n}_max'] = max(values) if values else None
+        metrics['runs_failed'] = float(sweep.repeats - len(ok))  # a missing run failed too
+        out[cell.key] = metrics
+    return out
 
 
 @dataclass(frozen=True)
