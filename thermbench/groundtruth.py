@@ -250,23 +250,18 @@ def prepare_groundtruth(  # noqa: PLR0917 - one caller, the convert stage
         remedy = 'check --stamp or --gt-time-offset, or pick another --gt-topic'
         body = _topic_body(bag, topic, opts, window)
     t_body_camera = _body_to_camera(source, body, camera, tf, opts)
-    if topic is None:
-        return PendingGroundtruth(
-            source=source,
-            remedy=remedy,
-            t_body_camera=t_body_camera,
-            offset_s=opts.gt_time_offset_s,
-            body=body,
-        )
     return PendingGroundtruth(
         source=source,
         remedy=remedy,
         t_body_camera=t_body_camera,
         offset_s=opts.gt_time_offset_s,
         topic=topic,
-        msgtype=bag.topics[topic].msgtype,
-        where=f'{topic} in {bag.path.name}',
+        msgtype=bag.topics[topic].msgtype if topic else '',
+        where=f'{topic} in {bag.path.name}' if topic else '',
         bag_stamps=opts.stamp == 'bag',
+        # A topic's body holds no poses (the frame pass collects them); a file's or chain's
+        # holds them all.
+        body=None if topic else body,
     )
 
 
