@@ -157,8 +157,11 @@ def test_the_cluster_table_is_checked_and_slurm_says_what_it_needs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bad = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n[cluster]\nqueues = "normal"\n')
-    with pytest.raises(InputError, match=r"\[cluster\] unknown key 'queues'"):
+    with pytest.raises(InputError, match=r"sweep.toml:10: unknown key 'queues' in \[cluster\]"):
         load_sweep(bad)
+    mistyped = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n[cluster]\ncores = "4"\n')
+    with pytest.raises(InputError, match=r"sweep.toml:10: \[cluster\] cores must be int, got '4'"):
+        load_sweep(mistyped)
     none = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n')
     assert main(['sweep', str(none), '--cluster', 'slurm', '--out', str(tmp_path / 'o')]) == 2
     assert 'needs a [cluster] table' in capsys.readouterr().err

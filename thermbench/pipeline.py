@@ -159,7 +159,7 @@ def load_pipeline(
                 msg = f'{path}:{line}: unknown table [{name}]; tables: {known}'
                 raise InputError(msg)
             if name != 'regress':
-                _check_keys(path, text, name, keys)
+                check_keys(path, text, name, keys)
             tables[name] = keys
     for table, key in _PATH_KEYS:
         if key in tables.get(table, {}):
@@ -239,8 +239,22 @@ def _expand(paths: list[Path], within: tuple[Path, ...]) -> list[Path]:
     return out
 
 
-def _check_keys(path: Path, text: str, table: str, keys: dict[str, Any]) -> None:
-    allowed = SCHEMA[table]
+def check_keys(
+    path: Path,
+    text: str,
+    table: str,
+    keys: dict[str, Any],
+    allowed: dict[str, tuple[type, ...]] | None = None,
+) -> None:
+    """Check a table's keys and their types (``allowed``; default: ``SCHEMA[table]``).
+
+    Raises:
+        InputError: An unknown key (the known ones listed) or a value of the wrong type
+            (``true``/``false`` only where ``bool`` is allowed); one line naming the file
+            and the key's line.
+
+    """
+    allowed = SCHEMA[table] if allowed is None else allowed
     for key, value in keys.items():
         where = f'{path}:{_line_of(text, key)}'
         if key not in allowed:

@@ -63,6 +63,7 @@ from thermbench.io.paths import check_output_apart, write_atomic
 from thermbench.pipeline import (
     SCHEMA,
     Plan,
+    check_keys,
     content_hash,
     convert_cached,
     convert_fingerprint,
@@ -250,15 +251,7 @@ def _check_cluster(path: Path, text: str, table: Any) -> dict[str, Any]:
     if not isinstance(table, dict):
         msg = f'{path}: cluster must be a table like [cluster]'
         raise InputError(msg)
-    for key, value in table.items():
-        where = f'{path}:{_line(text, key)}: [cluster]'
-        if key not in CLUSTER_KEYS:
-            msg = f'{where} unknown key {key!r}; known: {", ".join(CLUSTER_KEYS)}'
-            raise InputError(msg)
-        kinds = CLUSTER_KEYS[key]
-        if isinstance(value, bool) or not isinstance(value, kinds):
-            msg = f'{where} {key} must be {kinds[0].__name__}, got {value!r}'
-            raise InputError(msg)
+    check_keys(path, text, 'cluster', table, CLUSTER_KEYS)
     return dict(table)
 
 
