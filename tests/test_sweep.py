@@ -157,8 +157,11 @@ def test_the_cluster_table_is_checked_and_slurm_says_what_it_needs(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     bad = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n[cluster]\nqueues = "normal"\n')
-    with pytest.raises(InputError, match=r"\[cluster\] unknown key 'queues'"):
+    with pytest.raises(InputError, match=r"sweep.toml:10: unknown key 'queues' in \[cluster\]"):
         load_sweep(bad)
+    mistyped = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n[cluster]\ncores = "4"\n')
+    with pytest.raises(InputError, match=r"sweep.toml:10: \[cluster\] cores must be int, got '4'"):
+        load_sweep(mistyped)
     none = _sweep(tmp_path, '"convert.refine" = ["clahe"]\n')
     assert main(['sweep', str(none), '--cluster', 'slurm', '--out', str(tmp_path / 'o')]) == 2
     assert 'needs a [cluster] table' in capsys.readouterr().err
@@ -173,3 +176,20 @@ def test_the_cluster_table_is_checked_and_slurm_says_what_it_needs(
         err = capsys.readouterr().err
         assert err.count('\n') == 1
         assert "pip install 'thermbench[sweep,slurm]'" in err
+
+
+@pytest.mark.parametrize('command', ['run', 'regress'])
+def test_a_sweep_file_given_as_a_pipeline_says_which_commands_take_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: str
+) -> None:
+    sweep = ROOT / 'pipelines' / 'sweep_ci.toml'
+    suite = tmp_path / 'suite.toml'
+    suite.write_text(f'[suite]\npipelines = ["{sweep}"]\n')
+    argv = [command, str(suite if command == 'regress' else sweep)]
+    if command == 'regress':
+        argv += ['--baseline', str(tmp_path / 'b.json')]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1
+    assert f'{sweep} is a sweep file ([sweep] table), not a pipeline' in err
+    assert f'thermbench sweep {sweep}' in err and f'thermbench regress {sweep}' in err

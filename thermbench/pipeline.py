@@ -122,7 +122,8 @@ def load_pipeline(
 
     Raises:
         InputError: Missing file, bad TOML, an unknown table or key, or a wrong type; the
-            message names the file, the line and the key.
+            message names the file, the line and the key. A sweep file (``[sweep]`` not
+            in ``extra``) is one line saying which commands take it.
 
     """
     text = _read_text(path)
@@ -131,6 +132,13 @@ def load_pipeline(
     except tomllib.TOMLDecodeError as err:
         msg = f'{path}: not valid TOML ({err})'
         raise InputError(msg) from None
+    if 'sweep' in data and 'sweep' not in extra:
+        msg = (
+            f'{path} is a sweep file ([sweep] table), not a pipeline: run it with thermbench '
+            f'sweep {path}, or check it against a baseline with thermbench regress {path} '
+            '--baseline FILE'
+        )
+        raise InputError(msg)
     for item in overrides or []:
         _apply_override(data, item)
     tables: dict[str, dict[str, Any]] = {}
@@ -151,7 +159,7 @@ def load_pipeline(
                 msg = f'{path}:{line}: unknown table [{name}]; tables: {known}'
                 raise InputError(msg)
             if name != 'regress':
-                _check_keys(path, text, name, keys)
+                check_keys(path, text, name, keys)
             tables[name] = keys
     for table, key in _PATH_KEYS:
         if key in tables.get(table, {}):
@@ -195,6 +203,14 @@ def is_suite(path: Path) -> bool:
         return False  # load_pipeline says what is wrong with it
 
 
+def is_sweep(path: Path) -> bool:
+    """Whether a pipeline file is a sweep file (a ``[sweep]`` table, ``thermbench.sweep``)."""
+    try:
+        return 'sweep' in tomllib.loads(_read_text(path))
+    except (InputError, tomllib.TOMLDecodeError):
+        return False  # load_pipeline says what is wrong with it
+
+
 def expand(paths: list[Path]) -> list[Path]:
     """Pipeline files, with each suite file replaced by the files it lists.
 
@@ -223,8 +239,22 @@ def _expand(paths: list[Path], within: tuple[Path, ...]) -> list[Path]:
     return out
 
 
-def _check_keys(path: Path, text: str, table: str, keys: dict[str, Any]) -> None:
-    allowed = SCHEMA[table]
+def check_keys(
+    path: Path,
+    text: str,
+    table: str,
+    keys: dict[str, Any],
+    allowed: dict[str, tuple[type, ...]] | None = None,
+) -> None:
+    """Check a table's keys and their types (``allowed``; default: ``SCHEMA[table]``).
+
+    Raises:
+        InputError: An unknown key (the known ones listed) or a value of the wrong type
+            (``true``/``false`` only where ``bool`` is allowed); one line naming the file
+            and the key's line.
+
+    """
+    allowed = SCHEMA[table] if allowed is None else allowed
     for key, value in keys.items():
         where = f'{path}:{_line_of(text, key)}'
         if key not in allowed:
