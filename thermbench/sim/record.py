@@ -12,9 +12,12 @@ the recording. The same seed gives the same bytes.
 from __future__ import annotations
 
 import logging
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Generic, Self, TypeVar
 
 import numpy as np
 
@@ -38,6 +41,8 @@ if TYPE_CHECKING:
     from thermbench.geometry import FloatArray
 
 log = logging.getLogger(__name__)
+
+_Frame = TypeVar('_Frame')
 
 #: The recording's first instant (2023-11-14T22:13:20Z): fixed, so seeds alone set the bytes.
 BASE_NS = 1_700_000_000_000_000_000
@@ -131,6 +136,63 @@ def _drops(rng: np.random.Generator, n: int, fraction: float) -> set[int]:
     return set(
         rng.choice(np.arange(5, max(n, 6)), size=min(count, max(n - 5, 0)), replace=False).tolist()
     )
+
+
+def _render_calls(events: list[_Event]) -> tuple[dict[int, list[int]], dict[int, list[int]]]:
+    """The frames each thermal and each RGB-D event renders, by position in ``events``.
+
+    Sensors are stateful: frames lost in transport are still captured, only never
+    published. A thermal event renders the frames since the last one and its own; an
+    RGB-D event renders up to its own frame and publishes the latest one rendered.
+    """
+    thermal: dict[int, list[int]] = {}
+    color: dict[int, list[int]] = {}
+    next_thermal = next_color = 0
+    for n, ev in enumerate(events):
+        if ev.stream == 'thermal':
+            thermal[n] = [*range(next_thermal, ev.index), ev.index]
+            next_thermal = ev.index + 1
+        elif ev.stream == 'rgbd':
+            color[n] = list(range(next_color, ev.index + 1))
+            next_color = max(next_color, ev.index + 1)
+    return thermal, color
+
+
+class _RenderAhead(Generic[_Frame]):
+    """One stream's frames rendered on a worker thread, in call order, a few calls ahead.
+
+    A sensor is stateful, so each stream renders its frames in exactly the order the
+    recording asks for them, on a thread of its own; the thermal and the RGB-D streams
+    (separate sensors, separate random streams) overlap with each other and with the bag
+    writer. numpy and OpenCV release the GIL in their array loops, which is what makes the
+    overlap pay; the bytes are those of rendering one frame after the other.
+    """
+
+    def __init__(self, render: Callable[[int], _Frame], calls: list[int], ahead: int = 2) -> None:
+        self._render = render
+        self._calls = calls
+        self._ahead = ahead
+        self._next = 0
+        self._pending: deque[Future[_Frame]] = deque()
+        self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='simulate')
+
+    def __enter__(self) -> Self:
+        self._submit()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+    def _submit(self) -> None:
+        while self._next < len(self._calls) and len(self._pending) < self._ahead:
+            self._pending.append(self._executor.submit(self._render, self._calls[self._next]))
+            self._next += 1
+
+    def take(self) -> _Frame:
+        """The next call's frame (waits for it; re-raises what rendering it raised)."""
+        future = self._pending.popleft()
+        self._submit()
+        return future.result()
 
 
 def build_scenario(options: SimOptions) -> tuple[Scenario, np.random.SeedSequence]:
@@ -274,9 +336,7 @@ def simulate(
         DEPTH_TOPIC: len(color_drop),
     }
     counts = dict.fromkeys((THERMAL_TOPIC, COLOR_TOPIC, DEPTH_TOPIC, MOCAP_TOPIC), 0)
-    # Sensors are stateful: dropped frames are still captured, only never published.
-    next_thermal = 0
-    next_color = 0
+    thermal_calls, color_calls = _render_calls(events)
 
     def thermal_frame(i: int) -> np.ndarray:
         t = float(thermal_t[i])
@@ -286,8 +346,17 @@ def simulate(
         )
         return thermal.capture(t, temp)
 
-    with BagWriter(out, fmt=fmt, force=force, compression=compression) as bag:
-        for ev in progress(events, desc=f'simulate {scenario.name}'):
+    def rgbd_frame(i: int) -> tuple[np.ndarray, np.ndarray]:
+        t = float(color_t[i])
+        hits = cast(scenario.scene, scenario.motion(t) @ t_body_color, rig.color)
+        return color.capture(scenario.scene, hits), depth.capture(scenario.scene, hits)
+
+    with (
+        BagWriter(out, fmt=fmt, force=force, compression=compression) as bag,
+        _RenderAhead(thermal_frame, [i for calls in thermal_calls.values() for i in calls]) as th,
+        _RenderAhead(rgbd_frame, [i for calls in color_calls.values() for i in calls]) as rgbd,
+    ):
+        for n, ev in enumerate(progress(events, desc=f'simulate {scenario.name}')):
             if ev.stream == 'tf':
                 bag.write_transforms(
                     TF_STATIC_TOPIC,
@@ -308,11 +377,8 @@ def simulate(
                 )
                 counts[MOCAP_TOPIC] += 1
             elif ev.stream == 'thermal':
-                while next_thermal < ev.index:  # frames lost in transport
-                    thermal_frame(next_thermal)
-                    next_thermal += 1
-                frame = thermal_frame(ev.index)
-                next_thermal = ev.index + 1
+                for _ in thermal_calls[n]:  # frames lost in transport, then this one
+                    frame = th.take()
                 bag.write_image(
                     THERMAL_TOPIC,
                     stamp_ns=ev.stamp_ns,
@@ -330,12 +396,8 @@ def simulate(
                 )
                 counts[THERMAL_TOPIC] += 1
             else:
-                while next_color <= ev.index:
-                    t = float(color_t[next_color])
-                    hits = cast(scenario.scene, scenario.motion(t) @ t_body_color, rig.color)
-                    rgb = color.capture(scenario.scene, hits)
-                    dep = depth.capture(scenario.scene, hits)
-                    next_color += 1
+                for _ in color_calls[n]:
+                    rgb, dep = rgbd.take()
                 for topic, info, image, enc, off in (
                     (COLOR_TOPIC, COLOR_INFO_TOPIC, rgb, 'rgb8', 0),
                     (DEPTH_TOPIC, DEPTH_INFO_TOPIC, dep, '16UC1', 2000),

@@ -11,6 +11,7 @@ sensor turns that into counts or colour lives in ``thermbench.sim.sensors``.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -180,26 +181,58 @@ def _corners(quad: Quad) -> FloatArray:
     return out
 
 
-def _window(quad: Quad, t_cam_world: FloatArray, camera: Intrinsics) -> tuple[slice, slice] | None:
-    """The pixel rectangle a quad can cover (clipped at the near plane), or None if unseen."""
-    near = 1e-3
-    pts = (t_cam_world[:3, :3] @ _corners(quad).T).T + t_cam_world[:3, 3]
-    visible = [p for p in pts if p[2] > near]
-    for k in range(4):
-        a, b = pts[k], pts[(k + 1) % 4]
-        if (a[2] > near) != (b[2] > near):
-            w = (near - a[2]) / (b[2] - a[2])
-            visible.append(a + w * (b - a))
-    if not visible:
-        return None
-    vis = np.array(visible)
-    u = camera.fx * vis[:, 0] / vis[:, 2] + camera.cx
-    v = camera.fy * vis[:, 1] / vis[:, 2] + camera.cy
-    u0, u1 = max(int(np.floor(u.min())), 0), min(int(np.ceil(u.max())) + 1, camera.width)
-    v0, v1 = max(int(np.floor(v.min())), 0), min(int(np.ceil(v.max())) + 1, camera.height)
-    if u0 >= u1 or v0 >= v1:
-        return None
-    return slice(v0, v1), slice(u0, u1)
+_NEAR_M = 1e-3
+
+
+def _windows(
+    quads: list[Quad], t_cam_world: FloatArray, camera: Intrinsics
+) -> list[tuple[slice, slice] | None]:
+    """The pixel rectangle each quad can cover (clipped at the near plane), None if unseen.
+
+    Every quad's corners are moved into the camera by their own 3x3 product (the rounding
+    of a batched product may differ); the clipping and projection that follow are the same
+    float64 operations for all quads at once.
+    """
+    if not quads:
+        return []
+    rot, shift = t_cam_world[:3, :3], t_cam_world[:3, 3]
+    pts = np.stack([(rot @ _corners(q).T).T + shift for q in quads])  # (Q, 4, 3)
+    a, b = pts, np.roll(pts, -1, axis=1)  # each edge k -> k + 1 (mod 4)
+    front_a, front_b = a[..., 2] > _NEAR_M, b[..., 2] > _NEAR_M
+    crosses = front_a != front_b
+    with np.errstate(divide='ignore', invalid='ignore'):
+        w = (_NEAR_M - a[..., 2]) / (b[..., 2] - a[..., 2])
+        clipped = a + w[..., None] * (b - a)
+        cand = np.concatenate([pts, clipped], axis=1)  # (Q, 8, 3)
+        use = np.concatenate([front_a, crosses], axis=1)
+        u = camera.fx * cand[..., 0] / cand[..., 2] + camera.cx
+        v = camera.fy * cand[..., 1] / cand[..., 2] + camera.cy
+    seen = np.any(use, axis=1).tolist()
+    u_lo = np.where(use, u, np.inf).min(axis=1)
+    u_hi = np.where(use, u, -np.inf).max(axis=1)
+    v_lo = np.where(use, v, np.inf).min(axis=1)
+    v_hi = np.where(use, v, -np.inf).max(axis=1)
+    out: list[tuple[slice, slice] | None] = []
+    for k in range(len(quads)):
+        if not seen[k]:
+            out.append(None)
+            continue
+        u0 = max(int(np.floor(u_lo[k])), 0)
+        u1 = min(int(np.ceil(u_hi[k])) + 1, camera.width)
+        v0 = max(int(np.floor(v_lo[k])), 0)
+        v1 = min(int(np.ceil(v_hi[k])) + 1, camera.height)
+        out.append(None if u0 >= u1 or v0 >= v1 else (slice(v0, v1), slice(u0, u1)))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _camera_rays(camera: Intrinsics) -> tuple[F32, F32]:
+    """Unit-z ray of every pixel (H, W, 3) and its length (H, W), float32, read-only."""
+    rays = camera.pixel_rays().astype(np.float32)
+    length = np.linalg.norm(rays, axis=-1)
+    rays.flags.writeable = False
+    length.flags.writeable = False
+    return rays, length
 
 
 def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
@@ -215,43 +248,42 @@ def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
     """
     if any(camera.distortion):
         return _cast_through_lens(scene, t_world_cam, camera)
-    rays_cam = camera.pixel_rays().astype(np.float32)  # (H, W, 3), z = 1
+    rays_cam, ray_length = _camera_rays(camera)  # (H, W, 3), z = 1
     rot = t_world_cam[:3, :3].astype(np.float32)
     origin = t_world_cam[:3, 3].astype(np.float32)
     dirs = rays_cam @ rot.T  # world direction per pixel, scaled so that depth = t
+    planes = [np.ascontiguousarray(dirs[..., k]) for k in range(3)]
     shape = dirs.shape[:2]
     best = np.full(shape, np.inf, dtype=np.float32)
     material = np.full(shape, -1, dtype=np.int16)
     axis_hit = np.zeros(shape, dtype=np.int8)
-    t_cam_world = invert(t_world_cam)
+    windows = _windows(scene.quads, invert(t_world_cam), camera)
     with np.errstate(divide='ignore', invalid='ignore'):
-        for quad in scene.quads:
-            win = _window(quad, t_cam_world, camera)
+        for quad, win in zip(scene.quads, windows, strict=True):
             if win is None:
                 continue
             a = quad.axis
             b, c = [k for k in range(3) if k != a]
-            d = dirs[win]
-            t = (np.float32(quad.offset) - origin[a]) / d[..., a]
-            pb = origin[b] + t * d[..., b]
-            pc = origin[c] + t * d[..., c]
+            t = np.divide(np.float32(quad.offset) - origin[a], planes[a][win])
             sub_best = best[win]
-            hit = (
-                (t > 1e-3)
-                & (t < sub_best)
-                & (pb >= quad.lo[0])
-                & (pb <= quad.hi[0])
-                & (pc >= quad.lo[1])
-                & (pc <= quad.hi[1])
-            )
-            sub_best[hit] = t[hit]
-            material[win][hit] = quad.material
-            axis_hit[win][hit] = a
-    safe = np.where(np.isfinite(best), best, 0.0).astype(np.float32)
-    point = origin + safe[..., None] * dirs
-    distance = safe * np.linalg.norm(rays_cam, axis=-1)
-    distance[~np.isfinite(best)] = np.inf
-    return Hits(best, distance.astype(np.float32), material, axis_hit, point.astype(np.float32))
+            hit = t > 1e-3
+            hit &= t < sub_best
+            # The hit's two in-plane coordinates against the quad's bounds.
+            for k, (lo, hi) in ((b, (quad.lo[0], quad.hi[0])), (c, (quad.lo[1], quad.hi[1]))):
+                p = np.multiply(t, planes[k][win])
+                p += origin[k]
+                hit &= p >= lo
+                hit &= p <= hi
+            np.copyto(sub_best, t, where=hit)
+            np.copyto(material[win], quad.material, where=hit)
+            np.copyto(axis_hit[win], a, where=hit)
+    missed = ~np.isfinite(best)
+    safe = np.where(missed, np.float32(0.0), best)
+    point = safe[..., None] * dirs
+    point += origin
+    distance = safe * ray_length
+    distance[missed] = np.inf
+    return Hits(best, distance, material, axis_hit, point)
 
 
 #: A distorted camera looks its pixels up in a pinhole render this many times finer.

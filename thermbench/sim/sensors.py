@@ -12,7 +12,9 @@ goal is raw frames that are hard in the way real ones are, not a radiometric sim
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -23,15 +25,47 @@ from thermbench.sim.texture import fbm
 
 F32 = npt.NDArray[np.float32]
 U16 = npt.NDArray[np.uint16]
+_Scalar = TypeVar('_Scalar', bound=np.generic)
+
+
+class _Materials:
+    """Per-pixel lookups of material properties for one set of hits.
+
+    The pixel-to-material index is converted once; per-material constants (and anything
+    computed from them alone) are looked up as tables, which gives the same float32 values
+    as computing them pixel by pixel.
+    """
+
+    def __init__(self, scene: Scene, hits: Hits) -> None:
+        self.scene = scene
+        n = len(scene.materials)
+        # Index -1 (a miss) picks the last entry, the value for ``missing``.
+        self.index = np.where(hits.material < 0, n, hits.material).astype(np.intp)
+
+    def values(self, attr: str, missing: float) -> F32:
+        """The table of ``attr`` per material, ``missing`` last (float32)."""
+        return np.array(
+            [getattr(m, attr) for m in self.scene.materials] + [missing], dtype=np.float32
+        )
+
+    def take(self, table: npt.NDArray[_Scalar]) -> npt.NDArray[_Scalar]:
+        """``table`` (per material, then the miss) looked up for every pixel."""
+        out: npt.NDArray[_Scalar] = np.take(table, self.index, axis=0)
+        return out
+
+    def field(self, attr: str, missing: float) -> F32:
+        """``attr`` of each pixel's material, ``missing`` where nothing was hit."""
+        return self.take(self.values(attr, missing))
+
+    def texture_seed(self, salt: int) -> npt.NDArray[np.uint32]:
+        """The texture seed of each pixel's material (``salt`` tells the textures apart)."""
+        ids = np.append(np.arange(len(self.scene.materials), dtype=np.int64), -1)
+        seeds = (ids * 7919 + self.scene.seed * 104729 + salt).astype(np.uint32)
+        return self.take(seeds)
 
 
 def _material_table(scene: Scene, hits: Hits, attr: str, missing: float) -> F32:
-    values = np.array([getattr(m, attr) for m in scene.materials] + [missing], dtype=np.float32)
-    return values[hits.material]  # index -1 picks ``missing``
-
-
-def _texture_seed(scene: Scene, hits: Hits, salt: int) -> npt.NDArray[np.uint32]:
-    return (hits.material.astype(np.int64) * 7919 + scene.seed * 104729 + salt).astype(np.uint32)
+    return _Materials(scene, hits).field(attr, missing)
 
 
 def apparent_temperature(scene: Scene, hits: Hits) -> F32:
@@ -41,57 +75,95 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
     fine surface-anchored pattern and the joints; low-emissivity surfaces mostly reflect
     ``scene.reflected_c`` (aluminium foil reads cold). Misses see the reflected temperature.
     """
+    mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
-    seed = _texture_seed(scene, hits, 1)
-    scale = _material_table(scene, hits, 'temperature_scale_m', 1.0)
-    amp = _material_table(scene, hits, 'temperature_texture_k', 0.0)
-    fine = fbm(u / scale, v / scale, seed, octaves=3)
-    coarse = fbm(u / (6 * scale), v / (6 * scale), seed + np.uint32(17), octaves=2)
-    temp = _material_table(scene, hits, 'temperature_c', scene.reflected_c)
-    temp = temp + amp * (fine + 2.0 * coarse)
-    temp += _material_table(scene, hits, 'temperature_gradient_k_per_m', 0.0) * (
-        hits.point[..., 2] - np.float32(1.2)
-    )
-    temp += _seam_field(scene, hits, u, v) * _material_table(scene, hits, 'seam_k', 0.0)
-    eps = _material_table(scene, hits, 'emissivity', 1.0)
-    return (eps * temp + (1 - eps) * np.float32(scene.reflected_c)).astype(np.float32)
+    seed = mats.texture_seed(1)
+    scale = mats.values('temperature_scale_m', 1.0)
+    fine_scale, coarse_scale = mats.take(scale), mats.take(6 * scale)
+    fine = fbm(u / fine_scale, v / fine_scale, seed, octaves=3)
+    seed += np.uint32(17)
+    coarse = fbm(u / coarse_scale, v / coarse_scale, seed, octaves=2)
+    # temp + amp * (fine + 2 coarse) + gradient * (z - 1.2) + seam * seam_k, as float32.
+    coarse *= np.float32(2.0)
+    fine += coarse
+    fine *= mats.field('temperature_texture_k', 0.0)
+    temp = mats.field('temperature_c', scene.reflected_c)
+    temp += fine
+    height = np.subtract(hits.point[..., 2], np.float32(1.2), out=coarse)
+    height *= mats.field('temperature_gradient_k_per_m', 0.0)
+    temp += height
+    seam = _seam_field(mats, u, v)
+    seam *= mats.field('seam_k', 0.0)
+    temp += seam
+    # eps * temp + (1 - eps) * reflected.
+    eps = mats.values('emissivity', 1.0)
+    temp *= mats.take(eps)
+    temp += mats.take((1 - eps) * np.float32(scene.reflected_c))
+    return temp
 
 
-def _seam_field(scene: Scene, hits: Hits, u: F32, v: F32) -> F32:
-    spacing = _material_table(scene, hits, 'seam_spacing_m', 0.0)
+def _seam_field(mats: _Materials, u: F32, v: F32) -> F32:
+    spacing = mats.field('seam_spacing_m', 0.0)
     out = np.zeros(u.shape, dtype=np.float32)
     has = spacing > 0
     if np.any(has):
         sp = spacing[has]
         width = np.float32(0.012)
-        su = np.clip(1 - np.abs(u[has] / sp - np.round(u[has] / sp)) * sp / width, 0, 1)
-        sv = np.clip(1 - np.abs(v[has] / sp - np.round(v[has] / sp)) * sp / width, 0, 1)
-        out[has] = np.maximum(su, sv)
+        su = _seam_profile(u[has], sp, width)
+        sv = _seam_profile(v[has], sp, width)
+        out[has] = np.maximum(su, sv, out=su)
     return out
+
+
+def _seam_profile(x: F32, spacing: F32, width: np.float32) -> F32:
+    """``clip(1 - |x / s - round(x / s)| * s / width, 0, 1)``: 1 on a joint, 0 off it."""
+    q = x / spacing
+    dist = np.round(q)
+    np.subtract(q, dist, out=dist)
+    np.abs(dist, out=dist)
+    dist *= spacing
+    dist /= width
+    np.subtract(1, dist, out=dist)
+    return np.clip(dist, 0, 1, out=dist)
 
 
 def albedo_rgb(scene: Scene, hits: Hits) -> F32:
     """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]."""
+    mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
-    seed = _texture_seed(scene, hits, 2)
-    scale = _material_table(scene, hits, 'albedo_scale_m', 1.0)
+    seed = mats.texture_seed(2)
+    scale = mats.field('albedo_scale_m', 1.0)
     pattern = fbm(u / scale, v / scale, seed, octaves=3)
-    base = _material_table(scene, hits, 'albedo', 0.0)
-    tex = _material_table(scene, hits, 'albedo_texture', 0.0)
-    alb = base * (1 + tex * pattern) + _seam_field(scene, hits, u, v) * _material_table(
-        scene, hits, 'seam_albedo', 0.0
-    )
+    # base * (1 + tex * pattern) + seam * seam_albedo, as float32.
+    pattern *= mats.field('albedo_texture', 0.0)
+    np.add(1, pattern, out=pattern)
+    pattern *= mats.field('albedo', 0.0)
+    seam = _seam_field(mats, u, v)
+    seam *= mats.field('seam_albedo', 0.0)
+    pattern += seam
     tints = np.array([m.tint for m in scene.materials] + [(0.0, 0.0, 0.0)], dtype=np.float32)
-    out: F32 = np.clip(alb[..., None] * tints[hits.material], 0.0, 1.0).astype(np.float32)
-    return out
+    out: F32 = np.multiply(pattern[..., None], mats.take(tints))
+    return np.clip(out, 0.0, 1.0, out=out)
 
 
 def illuminance(scene: Scene, hits: Hits) -> F32:
     """Light falling on each hit: the ambient level plus every lamp (no shadows), (H, W)."""
     light = np.full(hits.depth_m.shape, np.float32(scene.ambient), dtype=np.float32)
+    planes = [np.ascontiguousarray(hits.point[..., k]) for k in range(3)]
+    d2 = np.empty_like(light)
+    tmp = np.empty_like(light)
     for lamp in scene.lamps:
-        d2 = np.sum((hits.point - np.asarray(lamp.position, np.float32)) ** 2, axis=-1)
-        light += np.float32(lamp.power) / np.maximum(d2, np.float32(0.3))
+        # The squared distance, summed over x, y, z in that order.
+        for k, (plane, at) in enumerate(zip(planes, lamp.position, strict=True)):
+            np.subtract(plane, np.float32(at), out=tmp)
+            np.square(tmp, out=tmp)
+            if k == 0:
+                d2[...] = tmp
+            else:
+                d2 += tmp
+        np.maximum(d2, np.float32(0.3), out=d2)
+        np.divide(np.float32(lamp.power), d2, out=d2)
+        light += d2
     return light
 
 
@@ -246,22 +318,91 @@ class ColorSensor:
 
     def capture(self, scene: Scene, hits: Hits) -> npt.NDArray[np.uint8]:
         """The rgb8 frame for these hits."""
-        signal = albedo_rgb(scene, hits) * illuminance(scene, hits)[..., None]
+        signal = albedo_rgb(scene, hits)
+        signal *= illuminance(scene, hits)[..., None]
         target = 0.18 / max(float(np.mean(signal)), 1e-6)
         want = float(np.clip(target, 0.05, self.max_gain))
         self._gain = want if self._gain is None else 0.8 * self._gain + 0.2 * want
-        electrons = np.clip(signal, 0, 4) * np.float32(self.full_well_e / self.max_gain)
-        noisy = (
-            electrons
-            + np.sqrt(electrons) * self.rng.standard_normal(electrons.shape, dtype=np.float32)
-            + np.float32(self.read_noise_e)
-            * self.rng.standard_normal(electrons.shape, dtype=np.float32)
-        )
-        linear = noisy * np.float32(self._gain * self.max_gain / self.full_well_e)
+        electrons = np.clip(signal, 0, 4, out=signal)
+        electrons *= np.float32(self.full_well_e / self.max_gain)
+        # electrons + sqrt(electrons) * shot + read_noise * read, as float32.
+        noisy = self.rng.standard_normal(electrons.shape, dtype=np.float32)
+        noisy *= np.sqrt(electrons)
+        noisy += electrons
+        read = self.rng.standard_normal(electrons.shape, dtype=np.float32)
+        read *= np.float32(self.read_noise_e)
+        noisy += read
+        linear = noisy
+        linear *= np.float32(self._gain * self.max_gain / self.full_well_e)
         # The black-level clamp: what is darker than the sensor's pedestal reads 0.
-        linear = np.clip(linear - np.float32(self.black_level), 0, 1)
-        rgb: npt.NDArray[np.uint8] = np.rint(255 * linear ** np.float32(1 / 2.2)).astype(np.uint8)
-        return rgb
+        linear -= np.float32(self.black_level)
+        np.clip(linear, 0, 1, out=linear)
+        return _gamma_encode(linear)
+
+
+#: The colour camera's output gamma (sRGB-like), as float32 like the pixels it applies to.
+_GAMMA = np.float32(1 / 2.2)
+_ONE_BITS = 0x3F800000  # the bit pattern of float32 1.0
+
+
+def _gamma_direct(linear: F32) -> npt.NDArray[np.uint8]:
+    """``rint(255 * linear ** (1 / 2.2))`` as uint8: the definition of the colour output."""
+    out: npt.NDArray[np.uint8] = np.rint(255 * linear**_GAMMA).astype(np.uint8)
+    return out
+
+
+@functools.cache
+def _gamma_steps() -> tuple[int, npt.NDArray[np.uint8], npt.NDArray[np.uint32]] | None:
+    """Tables that give ``_gamma_direct`` of a float32 in [0, 1] from its bit pattern.
+
+    The output is an integer step function of the input, and float32 bit patterns of
+    non-negative numbers are ordered like the numbers: the 255 steps are found by bisection
+    with this machine's own ``np.power`` and checked against it on every input within 512
+    representable numbers of each step (a power function off by hundreds of units in the
+    last place is the only way to disagree further out). Bucketed by the top bits, each
+    bucket holds at most one step: ``(shift, level at bucket start, step in bucket)``.
+    None when a check fails (the direct formula is used then).
+    """
+    levels = np.arange(1, 256)
+    lo = np.zeros(255, dtype=np.int64)
+    hi = np.full(255, _ONE_BITS, dtype=np.int64)
+    while np.any(hi - lo > 1):
+        mid = (lo + hi) // 2
+        up = _gamma_direct(mid.astype(np.uint32).view(np.float32)) >= levels
+        hi, lo = np.where(up, mid, hi), np.where(up, lo, mid)
+    steps = hi.astype(np.uint32)
+    if _gamma_direct(np.zeros(1, np.float32))[0] != 0 or np.any(np.diff(steps) <= 0):
+        return None
+    near = (steps[:, None].astype(np.int64) + np.arange(-512, 513)).ravel()
+    near = near[(near >= 0) & (near <= _ONE_BITS)].astype(np.uint32)
+    by_steps = np.searchsorted(steps, near, side='right').astype(np.uint8)
+    if not np.array_equal(by_steps, _gamma_direct(near.view(np.float32))):
+        return None
+    for shift in range(16, 8, -1):
+        bucket = steps >> np.uint32(shift)
+        if np.all(np.diff(bucket) > 0):
+            break
+    else:
+        return None
+    starts = np.arange((_ONE_BITS >> shift) + 1, dtype=np.uint32) << np.uint32(shift)
+    start_level = np.searchsorted(steps, starts, side='right').astype(np.uint8)
+    step_in = np.full(len(starts), np.iinfo(np.uint32).max, dtype=np.uint32)
+    inside = steps > starts[bucket]
+    step_in[bucket[inside]] = steps[inside]
+    return shift, start_level, step_in
+
+
+def _gamma_encode(linear: F32) -> npt.NDArray[np.uint8]:
+    """``_gamma_direct(linear)`` for ``linear`` in [0, 1], from tables where they were built."""
+    tables = _gamma_steps()
+    bits = np.ascontiguousarray(linear).view(np.uint32)
+    if tables is None or bits.size == 0 or int(bits.max()) > _ONE_BITS:
+        return _gamma_direct(linear)  # NaN or -0.0: not what the tables cover
+    shift, start_level, step_in = tables
+    bucket = bits >> np.uint32(shift)
+    out: npt.NDArray[np.uint8] = np.take(start_level, bucket)
+    out += bits >= np.take(step_in, bucket)
+    return out
 
 
 @dataclass
