@@ -28,7 +28,7 @@ from thermbench.io.calibration import DISTORTION_LENGTHS
 from thermbench.memory import keep_freed_memory
 from thermbench.progress import progress
 from thermbench.sim.scenarios import SCENARIOS, Scenario
-from thermbench.sim.scene import cast
+from thermbench.sim.scene import Hits, cast
 from thermbench.sim.sensors import (
     ColorSensor,
     DepthSensor,
@@ -162,10 +162,11 @@ class _RenderAhead(Generic[_Frame]):
     """One stream's frames rendered on a worker thread, in call order, a few calls ahead.
 
     A sensor is stateful, so each stream renders its frames in exactly the order the
-    recording asks for them, on a thread of its own; the thermal and the RGB-D streams
+    recording asks for them, on a thread of its own; the thermal and the colour streams
     (separate sensors, separate random streams) overlap with each other and with the bag
-    writer. numpy and OpenCV release the GIL in their array loops, which is what makes the
-    overlap pay; the bytes are those of rendering one frame after the other.
+    writer and the depth model (on the calling thread). numpy and OpenCV release the GIL
+    in their array loops, which is what makes the overlap pay; the bytes are those of
+    rendering one frame after the other.
     """
 
     def __init__(self, render: Callable[[int], _Frame], calls: list[int], ahead: int = 2) -> None:
@@ -346,15 +347,15 @@ def simulate(
         )
         return thermal.capture(t, temp)
 
-    def rgbd_frame(i: int) -> tuple[np.ndarray, np.ndarray]:
+    def color_frame(i: int) -> tuple[np.ndarray, Hits]:
         t = float(color_t[i])
         hits = cast(scenario.scene, scenario.motion(t) @ t_body_color, rig.color)
-        return color.capture(scenario.scene, hits), depth.capture(scenario.scene, hits)
+        return color.capture(scenario.scene, hits), hits
 
     with (
         BagWriter(out, fmt=fmt, force=force, compression=compression) as bag,
         _RenderAhead(thermal_frame, [i for calls in thermal_calls.values() for i in calls]) as th,
-        _RenderAhead(rgbd_frame, [i for calls in color_calls.values() for i in calls]) as rgbd,
+        _RenderAhead(color_frame, [i for calls in color_calls.values() for i in calls]) as rgbd,
     ):
         for n, ev in enumerate(progress(events, desc=f'simulate {scenario.name}')):
             if ev.stream == 'tf':
@@ -397,7 +398,9 @@ def simulate(
                 counts[THERMAL_TOPIC] += 1
             else:
                 for _ in color_calls[n]:
-                    rgb, dep = rgbd.take()
+                    # The depth model is the lightest: it runs here, between bag writes.
+                    rgb, hits = rgbd.take()
+                    dep = depth.capture(scenario.scene, hits)
                 for topic, info, image, enc, off in (
                     (COLOR_TOPIC, COLOR_INFO_TOPIC, rgb, 'rgb8', 0),
                     (DEPTH_TOPIC, DEPTH_INFO_TOPIC, dep, '16UC1', 2000),
