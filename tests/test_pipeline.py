@@ -96,9 +96,10 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
     assert report['metrics']['rmse_median'] < 0.3
     md = (out / 'report.md').read_text()
     assert '| X RMSE |' in md and '| Euclidean RMSE |' in md
+    assert {Path(f).suffix for f in report['figures']} == {'.png', '.pdf'}
     for fig in report['figures']:
         assert (out / fig).stat().st_size > 10_000
-        assert f'({fig})' in md
+        assert (f'({fig})' in md) == fig.endswith('.png')  # a PDF does not show in Markdown
     assert json.loads((out / 'pipeline.json').read_text())['name'] == 'demo'
     mtime = (out / 'sequence' / 'rgb.txt').stat().st_mtime
     assert main(argv) == 0

@@ -39,7 +39,7 @@ from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_ba
 from thermbench.errors import InputError, ThermbenchError, prefixed
 from thermbench.evaluation.choices import EvaluateOptions
 from thermbench.evaluation.depth import depth_pairs, evaluate_depth
-from thermbench.evaluation.plots import write_figures
+from thermbench.evaluation.plots import figure_title, write_figures
 from thermbench.evaluation.report import pipeline_markdown, suite_markdown
 from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.groundtruth import IDENTITY as GT_IDENTITY
@@ -573,7 +573,11 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
         if figures.exists():
             shutil.rmtree(figures)
         figures.mkdir()
-        figure_files = write_figures(figures, read_tum(seq / 'groundtruth.txt'), result.runs)
+        made_by = f'{pipe.name}: ORB-SLAM3 {plan.slam.mode}, {len(result.runs)} runs'
+        title = figure_title(bag.stem, made_by, result.runs)
+        figure_files = write_figures(
+            figures, read_tum(seq / 'groundtruth.txt'), result.runs, title=title
+        )
     if (seq / 'depth_gt').is_dir():
         with stage('depth'):
             metrics.update(_depth_metrics(seq, plan.convert.depth_factor))
@@ -754,8 +758,9 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
         figures = write_figures(
             folder,
             read_tum(shown[0][0].groundtruth),
-            [_median_run(ate) for _, ate in shown],
+            medians := [_median_run(ate) for _, ate in shown],
             labels=[m.out_dir.name for m, _ in shown],
+            title=figure_title('', f'{suite.name}: median run of each pipeline', medians),
         )
     write_atomic(
         out / 'report.json',
@@ -776,7 +781,7 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
         f'each pipeline; ground truth of {names[0]}.',
         members={m.out_dir.name: m.metrics for m in members},
         links=[(m.out_dir.name, str(m.report_md.relative_to(out.parent))) for m in members],
-        figures=[str(f.relative_to(out)) for f in figures],
+        figures=[str(f.relative_to(out)) for f in figures if f.suffix == '.png'],
     )
     path = out / 'report.md'
     write_atomic(path, md)
@@ -835,7 +840,7 @@ def _write_report(  # noqa: PLR0917 - private, one caller
         source=f'Pipeline: `{pipe.path}`; thermbench {__version__}; sequence '
         f'{"reused" if reused else "converted"}.',
         metrics=metrics,
-        figures=[str(f.relative_to(out)) for f in figures],
+        figures=[str(f.relative_to(out)) for f in figures if f.suffix == '.png'],  # PDFs: json
         stages_s=stages,
     )
     path = out / 'report.md'

@@ -107,7 +107,10 @@ def register(sub: Any) -> None:
     p.add_argument('--plot', type=Path, nargs='?', const=Path('ate_figures'), metavar='DIR',
                    help='write figures into DIR (default ate_figures/)')  # fmt: skip
     p.add_argument('--plot-format', dest='fmt', choices=('png', 'pdf'), default=None,
-                   help='figure file format (default png)')  # fmt: skip
+                   help='figure file format (default: both, PNG and PDF)')  # fmt: skip
+    p.add_argument('--title', metavar='TEXT',
+                   help='the figures\' title (default: sequence | pipeline | alignment, read '
+                   'from GT, the estimates\' session.json and --align)')  # fmt: skip
     p.add_argument('--force', action='store_true', help='replace existing output files')
     p.set_defaults(run=run)
 
@@ -118,7 +121,7 @@ def _resolve_flags(args: argparse.Namespace) -> None:
     if shared in {'png', 'pdf'}:
         args.fmt = args.fmt or shared
         shared = None
-    args.fmt = args.fmt or 'png'
+    args.formats = (args.fmt,) if args.fmt else ('png', 'pdf')
     args.gt_format = args.gt_format or shared or 'auto'
     args.est_format = args.est_format or shared or 'auto'
     for flag in ('--stamp-scale', '--gt-stamp-scale', '--est-stamp-scale'):
@@ -145,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from thermbench.evaluation.plots import figure_paths
 
-        outputs += figure_paths(args.plot, args.fmt)
+        outputs += figure_paths(args.plot, args.formats)
     if not args.force and (existing := [str(p) for p in outputs if p.exists()]):
         msg = f'{", ".join(existing)} exist(s); pass --force to replace'
         raise InputError(msg)
@@ -160,11 +163,14 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is not None:
         write_result(args.csv, errors_csv(rows))
     if args.plot is not None:
-        from thermbench.evaluation.plots import write_figures
+        from thermbench.evaluation.plots import figure_title, write_figures
 
         made = not args.plot.exists()
+        title = args.title
+        if title is None:
+            title = figure_title(_sequence_name(args.groundtruth), _made_by(args, sessions), rows)
         try:
-            written = write_figures(args.plot, gt, rows, fmt=args.fmt)
+            written = write_figures(args.plot, gt, rows, title=title, formats=args.formats)
         except OSError as err:
             # A full disk: a read-only or missing place was refused before the work.
             if made:
@@ -176,6 +182,38 @@ def run(args: argparse.Namespace) -> int:
         for path in written:
             print(f'wrote {path}')
     return 0
+
+
+def _sequence_name(groundtruth: Path) -> str:
+    """What the figures call the sequence: its folder, or the file (or bag) it came from."""
+    from thermbench.evaluation.formats import split_bag_spec
+
+    if spec := split_bag_spec(str(groundtruth)):
+        return f'{spec[0].stem} {spec[1]}'
+    path = groundtruth.resolve()
+    return path.parent.name if path.is_file() and path.name == 'groundtruth.txt' else path.stem
+
+
+_MODES = {'rgbd': 'ORB-SLAM3 RGB-D', 'mono': 'ORB-SLAM3 monocular'}
+
+
+def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -> str:
+    """What the figures say made the estimates: labels, else ORB-SLAM3's mode per estimate."""
+    runs = {name: len(s.runs) for name, s in sessions}
+    names = []
+    for i, est in enumerate(args.estimates):
+        if args.label:
+            names.append(args.label[i])
+            continue
+        folder = est if est.is_dir() else est.parent
+        name = est.stem
+        for record in (folder / 'session.json', folder / 'run.json'):
+            with suppress(OSError, ValueError, AttributeError):
+                name = _MODES.get(json.loads(record.read_text()).get('mode'), name)
+                break
+        count = runs.get(est.name, 0)
+        names.append(f'{name}, {count} runs' if count > 1 else name)
+    return ', '.join(dict.fromkeys(names))
 
 
 def _evaluate(
