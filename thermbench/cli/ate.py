@@ -185,13 +185,25 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _sequence_name(groundtruth: Path) -> str:
-    """What the figures call the sequence: its folder, or the file (or bag) it came from."""
+    """What the figures call the sequence: the bag it was converted from, or its file."""
     from thermbench.evaluation.formats import split_bag_spec
 
     if spec := split_bag_spec(str(groundtruth)):
         return f'{spec[0].stem} {spec[1]}'
     path = groundtruth.resolve()
-    return path.parent.name if path.is_file() and path.name == 'groundtruth.txt' else path.stem
+    folder = path.parent if path.is_file() and path.name == 'groundtruth.txt' else path
+    if bag := _record(folder / 'thermbench.json').get('bag'):
+        return Path(str(bag)).stem
+    return folder.name if folder == path.parent else path.stem
+
+
+def _record(path: Path) -> dict[str, Any]:
+    """A JSON record that thermbench wrote (empty if missing or unreadable)."""
+    with suppress(OSError, ValueError):
+        data = json.loads(path.read_text())
+        if isinstance(data, dict):
+            return data
+    return {}
 
 
 _MODES = {'rgbd': 'ORB-SLAM3 RGB-D', 'mono': 'ORB-SLAM3 monocular'}
@@ -206,11 +218,11 @@ def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -
             names.append(args.label[i])
             continue
         folder = est if est.is_dir() else est.parent
-        name = est.stem
-        for record in (folder / 'session.json', folder / 'run.json'):
-            with suppress(OSError, ValueError, AttributeError):
-                name = _MODES.get(json.loads(record.read_text()).get('mode'), name)
-                break
+        record = _record(folder / 'session.json') or _record(folder / 'run.json')
+        name = _MODES.get(str(record.get('mode')), est.stem)
+        image = _record(Path(str(record.get('sequence'))) / 'thermbench.json').get('options', {})
+        if name != est.stem and isinstance(image, dict) and image.get('image'):
+            name += f' on {image["image"]}'
         count = runs.get(est.name, 0)
         names.append(f'{name}, {count} runs' if count > 1 else name)
     return ', '.join(dict.fromkeys(names))

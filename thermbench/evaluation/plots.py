@@ -161,13 +161,24 @@ def _figure(
     return fig
 
 
+def _wrap(title: str) -> str:
+    """The title in lines that fit a column, broken at its `` | `` where it can be."""
+    lines: list[str] = []
+    for part in title.split(' | '):
+        if lines and len(lines[-1]) + 3 + len(part) <= _TITLE_CHARS:
+            lines[-1] += f' | {part}'
+        else:
+            lines += textwrap.wrap(part, _TITLE_CHARS) or ['']
+    return '\n'.join(lines)
+
+
 def _legend(fig: Figure, handles: list[Any], labels: list[str], title: str, **where: Any) -> None:
     """The figure's legend above the panels, headed by the title (wrapped to the width).
 
     The title heads the legend rather than standing apart (``suptitle``), so that the
     constrained layout stacks the two instead of drawing one over the other.
     """
-    fig.legend(handles, labels, title='\n'.join(textwrap.wrap(title, _TITLE_CHARS)) or None,
+    fig.legend(handles, labels, title=_wrap(title) if title else None, alignment='center',
                ncols=_legend_columns(labels), frameon=False, handlelength=1.5,
                columnspacing=1.0, **where)  # fmt: skip
 
@@ -241,7 +252,7 @@ def figure_3d(
     limits, sides = _cube_limits(np.concatenate([gt, *estimates]), least=_LEAST_SIDE)
     # A flat trajectory makes a flat box: the figure is lower instead of empty below.
     tall = float(np.clip(sides[2] / sides[:2].max(), 0.25, 1.0))
-    legend_in = 0.25 + 0.15 * len(textwrap.wrap(title, _TITLE_CHARS))  # with the title
+    legend_in = 0.25 + 0.15 * (_wrap(title).count('\n') + 1 if title else 0)
     height = 2.2 + 1.2 * (tall - 0.25) / 0.75 + legend_in
     with rc_context(_STYLE):
         fig = _figure(COLUMN_IN, height)
@@ -294,7 +305,7 @@ def figure_xyz(
             for i, ((t, p), name) in enumerate(zip(lines, names, strict=True)):
                 ax.plot(t, p[:, k], color=_color(i), label=name)
             ax.set_ylabel(f'{_AXES[k]} [m]')
-            ax.yaxis.set_major_locator(MaxNLocator(4, steps=[1, 2, 2.5, 5, 10], min_n_ticks=3))
+            ax.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10], min_n_ticks=3))
             ax.grid(True)
         axes[-1].set_xlabel('time [s]')
         handles, names = axes[0].get_legend_handles_labels()
