@@ -134,3 +134,22 @@ def test_bar_rows_hand_out_the_lowest_free_row() -> None:
     assert [rows.take(), rows.take(), rows.take()] == [0, 1, 2]
     rows.give_back(1)
     assert rows.take() == 1
+
+
+@pytest.mark.slow
+def test_run_pipeline_shows_stages_and_live_bars_on_a_terminal_and_nothing_on_a_pipe(
+    tmp_path: Path,
+) -> None:
+    argv = ['run', str(ROOT / 'pipelines' / 'demo.toml'), '--set', 'slam.runs=1', '--out', 'out']
+    code, out, err = _thermbench(argv, tmp_path, tty=True)
+    assert code == 0, err
+    # convert's bar, then one ORB-SLAM3 bar, redrawn in place, between the stage lines.
+    assert 'demo: stage convert ...' in err and 'convert bright_line.bag' in err
+    assert 'demo: stage slam ...' in err and 'run 1/1:' in err and '/140 [' in err
+    assert 'frame/s' in err and '\r' in err
+    assert 'frame/s' not in out and 'report.md' in out
+
+    code, out, err = _thermbench(argv, tmp_path, tty=False)  # the sequence is reused
+    assert code == 0, err
+    assert err == ''
+    assert 'sequence reused' in out and 'frame/s' not in out
