@@ -39,7 +39,7 @@ from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_ba
 from thermbench.errors import InputError, ThermbenchError, prefixed
 from thermbench.evaluation.choices import EvaluateOptions
 from thermbench.evaluation.depth import depth_pairs, evaluate_depth
-from thermbench.evaluation.plots import figure_title, write_figures
+from thermbench.evaluation.plots import figure_title, slam_name, write_figures
 from thermbench.evaluation.report import pipeline_markdown, suite_markdown
 from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.groundtruth import IDENTITY as GT_IDENTITY
@@ -573,7 +573,8 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
         if figures.exists():
             shutil.rmtree(figures)
         figures.mkdir()
-        made_by = f'{pipe.name}: ORB-SLAM3 {plan.slam.mode}, {len(result.runs)} runs'
+        slam = slam_name(plan.slam.mode, plan.convert.image)
+        made_by = f'{pipe.name}: {slam}, {len(result.runs)} runs'
         title = figure_title(bag.stem, made_by, result.runs)
         figure_files = write_figures(
             figures, read_tum(seq / 'groundtruth.txt'), result.runs, title=title

@@ -206,11 +206,10 @@ def _record(path: Path) -> dict[str, Any]:
     return {}
 
 
-_MODES = {'rgbd': 'ORB-SLAM3 RGB-D', 'mono': 'ORB-SLAM3 monocular'}
-
-
 def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -> str:
     """What the figures say made the estimates: labels, else ORB-SLAM3's mode per estimate."""
+    from thermbench.evaluation.plots import slam_name
+
     runs = {name: len(s.runs) for name, s in sessions}
     names = []
     for i, est in enumerate(args.estimates):
@@ -219,10 +218,11 @@ def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -
             continue
         folder = est if est.is_dir() else est.parent
         record = _record(folder / 'session.json') or _record(folder / 'run.json')
-        name = _MODES.get(str(record.get('mode')), est.stem)
-        image = _record(Path(str(record.get('sequence'))) / 'thermbench.json').get('options', {})
-        if name != est.stem and isinstance(image, dict) and image.get('image'):
-            name += f' on {image["image"]}'
+        name = est.stem
+        if mode := record.get('mode'):
+            options = _record(Path(str(record.get('sequence'))) / 'thermbench.json').get('options')
+            image = options.get('image') if isinstance(options, dict) else None
+            name = slam_name(str(mode), str(image) if image else None)
         count = runs.get(est.name, 0)
         names.append(f'{name}, {count} runs' if count > 1 else name)
     return ', '.join(dict.fromkeys(names))

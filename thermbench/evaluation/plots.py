@@ -77,7 +77,18 @@ _ALIGNED = {
 _VIEW = (30, -60)  # elevation and azimuth of the 3D view, degrees
 _LEAST_SIDE = 0.35  # the 3D box's shortest side, as a share of its longest
 _LABELPAD = (10, 6, 0)  # of x, y and z in the 3D view, points
+_MODES = {'rgbd': 'RGB-D', 'mono': 'monocular'}
 _TITLE_CHARS = 62  # what fits a column at 8 pt; a longer title wraps
+
+
+def slam_name(mode: str, image: str | None = None) -> str:
+    """ORB-SLAM3 and its mode (``rgbd``, ``mono``) in a reader's words, with the image fed.
+
+    >>> slam_name('rgbd', 'thermal')
+    'ORB-SLAM3 RGB-D on thermal'
+    """
+    name = f'ORB-SLAM3 {_MODES.get(mode, mode)}'
+    return f'{name} on {image}' if image else name
 
 
 def figure_title(sequence: str, pipeline: str, results: Sequence[AteResult]) -> str:
