@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from thermbench.cli.main import main
 from thermbench.errors import InputError
-from thermbench.evaluation.report import pipeline_markdown
+from thermbench.evaluation.report import PipelineReport, pipeline_markdown
 from thermbench.evaluation.trajectory import Trajectory, ate, ate_maps, ate_session
 
 if TYPE_CHECKING:
@@ -189,12 +189,14 @@ def test_an_unknown_map_choice_is_a_usage_error(
 
 
 def test_a_pipeline_report_says_which_map_its_numbers_are_of() -> None:
-    common = {'description': '', 'source': '', 'figures': [], 'stages_s': {}}
-    one = pipeline_markdown('p', metrics={'maps_median': 1.0, 'maps_max': 1.0}, **common)
-    assert 'largest map' not in one and '| ORB-SLAM3 maps per run | 1 |' in one
-    two = pipeline_markdown('p', metrics={'maps_median': 1.0, 'maps_max': 2.0}, **common)
+    def md(**metrics: float) -> str:
+        return pipeline_markdown(PipelineReport('p', metrics=metrics))
+
+    one = md(maps_median=1.0, maps_max=1.0)
+    assert 'largest map' not in one and 'No map resets' in one
+    two = md(maps_median=1.0, maps_max=2.0)
     assert "each run's numbers are of its largest map, aligned alone" in two
-    merged = pipeline_markdown('p', metrics={'maps_max': 2.0, 'merged_max': 1.0}, **common)
+    merged = md(maps_max=2.0, merged_max=1.0)
     assert 'aligned as one' in merged and 'mean little' in merged
 
 

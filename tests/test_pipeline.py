@@ -82,7 +82,7 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
         '--out',
         str(tmp_path),
         '--set',
-        'slam.runs=1',
+        'slam.runs=2',
     ]
     assert main(argv) == 0
     first = capsys.readouterr().out
@@ -95,17 +95,32 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
     assert report['metrics']['ok_fraction_median'] > 0.9
     assert report['metrics']['rmse_median'] < 0.3
     md = (out / 'report.md').read_text()
-    assert '| X RMSE |' in md and '| Euclidean RMSE |' in md
-    for fig in report['figures']:
-        assert (out / fig).stat().st_size > 10_000
-        assert f'({fig})' in md
+    # The demo's report stands on its own: runs, spread, units, alignment, captions.
+    rmse = report['summary']['rmse']
+    assert rmse['n'] == 2 and report['runs_evaluated'] == 2 and len(report['runs']) == 2
+    assert f'| Euclidean RMSE | m | {rmse["median"]:.4f} | {rmse["min"]:.4f}..' in md
+    assert '| X RMSE | m |' in md and '| rotation RMSE | deg |' in md
+    assert '| alignment | se3: rotation and translation fitted' in md
+    assert '| image | thermal 160x128 px' in md and 'pyorbslam3' in md
+    assert '| run_01 |' in md and '| run_02 |' in md
+    assert 'not deterministic' in md and 'Coverage is the share' in md
+    for n, fig in enumerate(report['figures'], 1):
+        assert (out / fig['path']).stat().st_size > 10_000
+        assert f'({fig["path"]})\n\n*Figure {n}. demo, thermal 160x128, se3 alignment: ' in md
+    assert '\n\n\n' not in md
     assert json.loads((out / 'pipeline.json').read_text())['name'] == 'demo'
     mtime = (out / 'sequence' / 'rgb.txt').stat().st_mtime
-    assert main(argv) == 0
+    # A finished run's report is not replaced without --force (before: silently).
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [f'thermbench run: error: {out / "report.md"} exists; pass '
+                                '--force to replace it (or choose another --out)']  # fmt: skip
+    assert (out / 'report.md').read_text() == md
+    assert main([*argv, '--force']) == 0
     assert 'sequence reused' in capsys.readouterr().out
     assert (out / 'sequence' / 'rgb.txt').stat().st_mtime == mtime
     # A changed [convert] converts again.
-    assert main([*argv, '--set', 'convert.every=2']) == 0
+    assert main([*argv, '--force', '--set', 'convert.every=2']) == 0
     assert 'sequence converted' in capsys.readouterr().out
 
 
@@ -144,10 +159,15 @@ def test_compare_bright_suite_reports_rgbd_and_thermal_side_by_side(
     assert cams['bright_rgbd']['image_camera']['width'] == 128
     assert cams['bright_thermal']['image_camera']['width'] == 160
     md = (tmp_path / 'compare_bright' / 'report.md').read_text()
-    assert '| metric (median over runs) | bright_rgbd | bright_thermal |' in md
-    assert f'| Euclidean RMSE | {rgbd["rmse_median"]:.4f} | {thermal["rmse_median"]:.4f} |' in md
-    for fig in report['figures']:
-        assert (tmp_path / 'compare_bright' / fig).stat().st_size > 10_000
+    assert '| metric | unit | bright_rgbd: median (min..max) | bright_thermal: median' in md
+    assert (
+        f'| Euclidean RMSE | m | {rgbd["rmse_median"]:.4f} | {thermal["rmse_median"]:.4f} |' in md
+    )
+    assert '| item | bright_rgbd | bright_thermal |' in md and '| runs | 1 of 1 runs |' in md
+    for n, fig in enumerate(report['figures'], 1):
+        assert (tmp_path / 'compare_bright' / fig['path']).stat().st_size > 10_000
+        assert f'*Figure {n}. compare_bright, bright_rgbd' in md
+    assert report['members']['bright_thermal']['runs_evaluated'] == 1
 
 
 def test_a_suite_with_a_missing_member_is_one_line(
@@ -177,8 +197,7 @@ def test_a_model_depth_pipeline_reports_depth_metrics(
     metrics = json.loads((out / 'report.json').read_text())['metrics']
     # The fixture's depth (3 x + 1 m of the normalised frame) is not the scene's.
     assert metrics['depth_abs_rel'] > 0.2 and 0 <= metrics['depth_a1'] <= 1
-    assert (
-        f'| predicted depth AbsRel | {metrics["depth_abs_rel"]:.4f} |'
-        in (out / 'report.md').read_text()
-    )
+    md = (out / 'report.md').read_text()
+    assert f'| predicted depth AbsRel | ratio | {metrics["depth_abs_rel"]:.4f} | - |' in md
+    assert f'| depth source | model (model {model}) |' in md
     assert 'depth' in json.loads((out / 'report.json').read_text())['stages_s']

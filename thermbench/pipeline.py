@@ -26,6 +26,7 @@ import json
 import logging
 import math
 import os
+import platform
 import re
 import shutil
 import time
@@ -40,7 +41,13 @@ from thermbench.errors import InputError, ThermbenchError, prefixed
 from thermbench.evaluation.choices import EvaluateOptions
 from thermbench.evaluation.depth import depth_pairs, evaluate_depth
 from thermbench.evaluation.plots import write_figures
-from thermbench.evaluation.report import pipeline_markdown, suite_markdown
+from thermbench.evaluation.report import (
+    PipelineReport,
+    pipeline_json,
+    pipeline_markdown,
+    suite_json,
+    suite_markdown,
+)
 from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.groundtruth import IDENTITY as GT_IDENTITY
 from thermbench.io.options import arguments, check_fields, fill_tables, from_table, schema, specs
@@ -270,6 +277,7 @@ class PipelineResult:
     stage_s: dict[str, float]
     ate: SessionAte | None = None
     groundtruth: Path | None = None
+    report: PipelineReport | None = None
 
 
 def content_hash(*parts: object) -> str:
@@ -495,16 +503,18 @@ def _check_table(pipe: Pipeline, table: str, cls: type[T]) -> T:
     return options
 
 
-def check_out(plan: Plan, out_root: Path) -> None:
+def check_out(plan: Plan, out_root: Path, *, force: bool = False) -> None:
     """Refuse an ``out_root`` (or its ``<name>/``) that is, holds or lies inside an input.
 
     Raises:
-        InputError: It overlaps an input, or a simulated input's place holds a bag this
-            pipeline did not write.
+        InputError: It overlaps an input, a simulated input's place holds a bag this
+            pipeline did not write, or (without ``force``) it holds a finished run's report.
 
     """
     for output in (out_root, out_root / plan.pipe.name):
         check_output_apart(output, plan.inputs, what='--out')
+    if not force:
+        refuse_report(out_root / plan.pipe.name)
     if plan.simulation is not None:
         bag = out_root / plan.pipe.name / _SIMULATED[plan.simulation[1]]
         if (bag.exists() or bag.is_symlink()) and not _simulated_here(bag):
@@ -515,8 +525,31 @@ def check_out(plan: Plan, out_root: Path) -> None:
             raise InputError(msg)
 
 
+def refuse_report(out: Path) -> None:
+    """Refuse to write over a finished run's report (``out/report.md``, ``report.json``).
+
+    A run that failed left no report: it resumes without ``--force``.
+
+    Raises:
+        InputError: One of them exists; the message names it and ``--force``.
+
+    """
+    for name in REPORT_FILES:
+        if (report := out / name).exists() or report.is_symlink():
+            msg = f'{report} exists; pass --force to replace it (or choose another --out)'
+            raise InputError(msg)
+
+
+#: What a finished pipeline (or suite) writes last: the files ``--force`` guards.
+REPORT_FILES = ('report.md', 'report.json')
+
+
 def run_pipeline(
-    path: Path, *, overrides: list[str] | None = None, out_root: Path = Path('out')
+    path: Path,
+    *,
+    overrides: list[str] | None = None,
+    out_root: Path = Path('out'),
+    force: bool = False,
 ) -> PipelineResult:
     """Check a pipeline file (``prepare``) and run it end to end (``execute``).
 
@@ -525,19 +558,25 @@ def run_pipeline(
         ThermbenchError: A stage failed at run time (the message names the stage).
 
     """
-    return execute(prepare(path, overrides), out_root=out_root)
+    return execute(prepare(path, overrides), out_root=out_root, force=force)
 
 
-def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
+def execute(plan: Plan, *, out_root: Path = Path('out'), force: bool = False) -> PipelineResult:
     """Run a checked pipeline; see the module docstring.
 
+    Args:
+        plan: The checked pipeline.
+        out_root: Where ``<name>/`` goes.
+        force: Replace a finished run's report (and figures); without it, one is refused
+            before any stage runs. The sequence is reused either way when it is the same.
+
     Raises:
-        InputError: ``out_root`` overlaps an input (``check_out``), or a stage found bad
-            data.
+        InputError: ``out_root`` overlaps an input or holds a report and no ``force``
+            (``check_out``), or a stage found bad data.
         ThermbenchError: A stage failed at run time (the message names the stage).
 
     """
-    check_out(plan, out_root)
+    check_out(plan, out_root, force=force)
     pipe = plan.pipe
     out = out_root / pipe.name
     resolved = {'file': str(pipe.path), 'name': pipe.name, 'tables': pipe.tables}
@@ -573,11 +612,24 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
         if figures.exists():
             shutil.rmtree(figures)
         figures.mkdir()
-        figure_files = write_figures(figures, read_tum(seq / 'groundtruth.txt'), result.runs)
+        groundtruth = read_tum(seq / 'groundtruth.txt')
+        figure_files = write_figures(figures, groundtruth, result.runs)
     if (seq / 'depth_gt').is_dir():
         with stage('depth'):
             metrics.update(_depth_metrics(seq, plan.convert.depth_factor))
-    report_md = _write_report(out, pipe, metrics, figure_files, reused, stages)
+    stamps = groundtruth.stamps_s
+    report = _pipeline_report(
+        plan,
+        out,
+        bag,
+        result,
+        metrics,
+        figures=figure_files,
+        stages=stages,
+        reused=reused,
+        groundtruth_s=(float(stamps[0]), float(stamps[-1])) if len(stamps) else None,
+    )
+    report_md = _write_report(out, report, reused=reused)
     return PipelineResult(
         out_dir=out,
         metrics=metrics,
@@ -586,6 +638,7 @@ def execute(plan: Plan, *, out_root: Path = Path('out')) -> PipelineResult:
         stage_s=stages,
         ate=result,
         groundtruth=seq / 'groundtruth.txt',
+        report=report,
     )
 
 
@@ -698,7 +751,11 @@ def prepare_all(paths: list[Path], overrides: list[str] | None = None) -> list[P
 
 
 def run_suite(
-    path: Path, *, overrides: list[str] | None = None, out_root: Path = Path('out')
+    path: Path,
+    *,
+    overrides: list[str] | None = None,
+    out_root: Path = Path('out'),
+    force: bool = False,
 ) -> SuiteResult:
     """Run every pipeline a suite file lists and write a report comparing them.
 
@@ -708,7 +765,8 @@ def run_suite(
     ``pipelines/compare_bright.toml``. Every member is checked before the first runs.
 
     Raises:
-        InputError: A bad suite or member pipeline.
+        InputError: A bad suite or member pipeline, or (without ``force``) a report of the
+            suite or of a member already there.
         ThermbenchError: A member failed (the message names it and the stage).
 
     """
@@ -725,12 +783,14 @@ def run_suite(
         raise InputError(msg)
     out = out_root / suite.name
     check_output_apart(out, [path, *(f for plan in plans for f in plan.inputs)], what='--out')
+    if not force:
+        refuse_report(out)
     for plan in plans:
-        check_out(plan, out_root)
+        check_out(plan, out_root, force=force)
     members: list[PipelineResult] = []
     for plan in plans:
         try:
-            members.append(execute(plan, out_root=out_root))
+            members.append(execute(plan, out_root=out_root, force=force))
         except ThermbenchError as err:
             raise prefixed(err, f'{plan.pipe.path.name}: ') from err
     out.mkdir(parents=True, exist_ok=True)
@@ -757,26 +817,24 @@ def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult])
             [_median_run(ate) for _, ate in shown],
             labels=[m.out_dir.name for m, _ in shown],
         )
-    write_atomic(
-        out / 'report.json',
-        json.dumps(
-            {
-                'suite': suite.name,
-                'pipelines': {m.out_dir.name: m.metrics for m in members},
-                'reports': {m.out_dir.name: str(m.report_md) for m in members},
-                'figures': [str(f.relative_to(out)) for f in figures],
-            },
-            indent=2,
-        ),
+    reports = [m.report or PipelineReport(m.out_dir.name, metrics=m.metrics) for m in members]
+    shown_figures = [str(f.relative_to(out)) for f in figures]
+    data = suite_json(
+        suite.name,
+        reports,
+        shown_figures,
+        reports={m.out_dir.name: str(m.report_md) for m in members},
+        thermbench=__version__,
     )
+    write_atomic(out / 'report.json', json.dumps(data, indent=2) + '\n')
     md = suite_markdown(
         suite.name,
         description=suite.table('pipeline').get('description', ''),
         source=f'Suite: `{suite.path}`; thermbench {__version__}. Figures: the median run of '
         f'each pipeline; ground truth of {names[0]}.',
-        members={m.out_dir.name: m.metrics for m in members},
+        members=reports,
         links=[(m.out_dir.name, str(m.report_md.relative_to(out.parent))) for m in members],
-        figures=[str(f.relative_to(out)) for f in figures],
+        figures=shown_figures,
     )
     path = out / 'report.md'
     write_atomic(path, md)
@@ -808,38 +866,93 @@ class _Stage:
             raise prefixed(exc, f'stage {self.name} failed: ') from exc
 
 
-def _write_report(  # noqa: PLR0917 - private, one caller
+def _pipeline_report(
+    plan: Plan,
     out: Path,
-    pipe: Pipeline,
+    bag: Path,
+    result: SessionAte,
     metrics: dict[str, float | None],
+    *,
     figures: list[Path],
-    reused: bool,
     stages: dict[str, float],
-) -> Path:
-    write_atomic(
-        out / 'report.json',
-        json.dumps(
-            {
-                'pipeline': pipe.name,
-                'metrics': metrics,
-                'stages_s': stages,
-                'reused_sequence': reused,
-                'figures': [str(f.relative_to(out)) for f in figures],
-            },
-            indent=2,
+    reused: bool,
+    groundtruth_s: tuple[float, float] | None,
+) -> PipelineReport:
+    """What the report says of a run: its setup in words, versions, the ATE of each run."""
+    meta = _read_json(out / 'sequence' / 'thermbench.json')
+    camera = meta.get('image_camera') or {}
+    width, height = camera.get('width'), camera.get('height')
+    kind = (meta.get('topics') or {}).get('image') or plan.convert.image
+    image = f'{kind} {width}x{height}' if width and height else str(kind)
+    ffc = int((meta.get('dropped') or {}).get('ffc_frozen') or 0)
+    frames = f', {meta["frames_written"]} frames' if 'frames_written' in meta else ''
+    fps = f' at {meta["fps"]:g} fps' if meta.get('fps') else ''
+    dropped = f' ({ffc} dropped, frozen by flat-field corrections)' if ffc else ''
+    if plan.simulation is None:
+        source = str(bag)
+    else:
+        sim, fmt = plan.simulation
+        source = f'{bag} (simulated by [input.simulate]: {sim.scenario}, {fmt}, seed {sim.seed})'
+    c, slam = plan.convert, plan.slam
+    setup = [
+        ('bag', source),
+        ('pipeline', str(plan.pipe.path)),
+        ('image', f'{image} px{fps}{frames}{dropped}'),
+        ('refiner', str(c.refine) + (f' (model {c.refine_model})' if c.refine_model else '')),
+        ('depth source', str(c.depth) + (f' (model {c.model})' if c.model else '')),
+        (
+            'SLAM',
+            f'ORB-SLAM3, {slam.backend} backend, {slam.mode}, {slam.runs} runs '
+            f'({slam.jobs} at a time)'
+            + (f', set {", ".join(slam.overrides)}' if slam.overrides else ''),
         ),
-    )
-    md = pipeline_markdown(
-        pipe.name,
-        description=pipe.table('pipeline').get('description', ''),
-        source=f'Pipeline: `{pipe.path}`; thermbench {__version__}; sequence '
-        f'{"reused" if reused else "converted"}.',
+        (
+            'session',
+            str(result.session.relative_to(out))
+            if result.session.is_relative_to(out)
+            else str(result.session),
+        ),
+        ('sequence', 'reused (bag and [convert] unchanged)' if reused else 'converted'),
+    ]
+    versions = {'thermbench': __version__}
+    for run in result.runs:
+        if run.estimate is not None:
+            recorded = _read_json(run.estimate.parent / 'run.json').get('versions') or {}
+            versions.update({k: str(v) for k, v in recorded.items()})
+            break
+    versions['python'] = platform.python_version()
+    return PipelineReport(
+        plan.pipe.name,
+        description=str(plan.pipe.table('pipeline').get('description', '')),
+        setup=setup,
+        versions=versions,
+        evaluate={k: v for k, v in asdict(plan.evaluate).items() if v is not None},
+        session=result,
         metrics=metrics,
         figures=[str(f.relative_to(out)) for f in figures],
         stages_s=stages,
+        groundtruth_s=groundtruth_s,
+        image=image,
+        image_px=(int(width), int(height)) if width and height else None,
+        ffc_dropped=ffc,
     )
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """A JSON object from a file thermbench wrote, or ``{}`` where there is none."""
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _write_report(out: Path, report: PipelineReport, *, reused: bool) -> Path:
+    """``report.json`` and ``report.md``, each written whole (``write_atomic``)."""
+    data = pipeline_json(report, reused_sequence=reused, thermbench=__version__)
+    write_atomic(out / 'report.json', json.dumps(data, indent=2) + '\n')
     path = out / 'report.md'
-    write_atomic(path, md)
+    write_atomic(path, pipeline_markdown(report))
     return path
 
 
