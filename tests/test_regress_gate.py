@@ -83,7 +83,7 @@ def _fail_one_run(gate: Path, fail: bool) -> None:
 
 def _regress(gate: Path, baseline: Path, *extra: str) -> int:
     argv = ['regress', str(gate / 'gate.toml'), '--baseline', str(baseline)]
-    return main([*argv, '--out', str(gate / 'out'), *extra])
+    return main([*argv, '--out', str(gate / 'out'), '--force', *extra])
 
 
 def test_one_failed_run_of_five_fails_the_gate_unless_the_pipeline_allows_it(
@@ -119,6 +119,7 @@ def test_one_failed_run_of_five_fails_the_gate_unless_the_pipeline_allows_it(
     baseline.write_text(json.dumps(stored))
     _fail_one_run(gate, fail=True)
     argv = ['regress', str(allowing), '--baseline', str(baseline), '--out', str(gate / 'out')]
+    argv.append('--force')  # the pipeline's report from the run before
     assert main(argv) == 0
     assert 'runs_failed 1 vs baseline 0' in capsys.readouterr().out
 

@@ -234,16 +234,18 @@ def regress(
     overrides: list[str] | None = None,
     out_root: Path = Path('out/regress'),
     update: bool = False,
+    force: bool = False,
 ) -> RegressReport:
     """Run the pipelines and compare them with ``baseline`` (or rewrite it with ``update``).
 
     Every pipeline, its ``[regress]`` table, the baseline and ``out_root`` are checked
-    before the first pipeline runs.
+    before the first pipeline runs; a pipeline's report already in ``out_root`` is replaced
+    only with ``force``, as ``thermbench run`` does.
 
     Raises:
         InputError: Bad pipelines or rules, a baseline that is not one, one from other
-            pipelines or without a value a rule needs, or an ``out_root`` that overlaps
-            an input.
+            pipelines or without a value a rule needs, an ``out_root`` that overlaps an
+            input, or (without ``force``) one that holds a pipeline's report.
         ThermbenchError: ``update`` with a pipeline that failed, a run that failed or a
             metric that could not be measured (the baseline is left as it was).
 
@@ -257,13 +259,13 @@ def regress(
     if not update:
         _check_covers(baseline, stored, rules)
     for plan in plans:
-        check_out(plan, out_root)
+        check_out(plan, out_root, force=force)
     report = RegressReport()
     for position, plan in enumerate(plans, 1):
         name = plan.pipe.name
         status(f'regress: pipeline {position}/{len(plans)} {name}')
         try:
-            result = execute(plan, out_root=out_root)
+            result = execute(plan, out_root=out_root, force=force)
         except ThermbenchError as err:
             report.errors[name] = str(err)
             status(f'regress: {name} failed')

@@ -23,7 +23,7 @@ def register(sub: Any) -> None:
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
             '--update-baseline --set slam.runs=1 --out out',
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
-            '--set slam.runs=1 --out out --junit junit.xml --summary summary.md',
+            '--set slam.runs=1 --out out --junit junit.xml --summary summary.md --force',
         ),
     )
     p.add_argument(
@@ -49,6 +49,12 @@ def register(sub: Any) -> None:
     p.add_argument('--junit', type=Path, metavar='FILE', help='write JUnit XML')
     p.add_argument('--summary', type=Path, metavar='FILE', help='write a Markdown summary')
     p.add_argument(
+        '--force',
+        action='store_true',
+        help="replace the pipelines' reports in --out and the --junit and --summary files "
+        '(without it, any of them already there is refused before a pipeline runs)',
+    )
+    p.add_argument(
         '--set',
         dest='overrides',
         action='append',
@@ -71,12 +77,17 @@ def run(args: argparse.Namespace) -> int:
     from thermbench.io.paths import write_atomic
     from thermbench.regress import junit_xml, regress, summary_markdown
 
+    outputs = [p for p in (args.junit, args.summary) if p is not None]
+    if not args.force and (there := next((p for p in outputs if p.exists()), None)):
+        msg = f'{there} exists; pass --force to replace it'
+        raise InputError(msg)
     report = regress(
         args.pipelines,
         baseline=args.baseline,
         overrides=args.overrides,
         out_root=args.out,
         update=args.update_baseline,
+        force=args.force,
     )
     if args.update_baseline:
         for name, metrics in report.metrics.items():

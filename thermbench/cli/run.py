@@ -23,6 +23,7 @@ def register(sub: Any) -> None:
         'terminal, each stage and its progress show on stderr (--quiet: none).',
         epilog=examples(
             'thermbench run pipelines/ci_bright_line.toml --set slam.runs=1',
+            'thermbench run pipelines/ci_bright_line.toml --set slam.runs=1 --force',
         ),
     )
     p.add_argument(
@@ -47,6 +48,13 @@ def register(sub: Any) -> None:
         help='where pipeline results go (default out/); never a folder that is, holds or lies '
         'inside the bag or another file the pipeline reads',
     )
+    p.add_argument(
+        '--force',
+        action='store_true',
+        help="replace a finished run's report.md, report.json and figures (without it they "
+        'are refused; a run that failed resumes without it; the sequence is reused either way '
+        'when the bag and [convert] did not change)',
+    )
     p.set_defaults(run=run)
 
 
@@ -55,12 +63,16 @@ def run(args: argparse.Namespace) -> int:
     from thermbench.pipeline import load_pipeline, run_pipeline, run_suite
 
     if 'suite' in load_pipeline(args.pipeline, args.overrides).tables:
-        suite = run_suite(args.pipeline, overrides=args.overrides, out_root=args.out)
+        suite = run_suite(
+            args.pipeline, overrides=args.overrides, out_root=args.out, force=args.force
+        )
         for member in suite.members:
             _print_result(member)
         print(f'comparison: {suite.report_md}')
         return 0
-    result = run_pipeline(args.pipeline, overrides=args.overrides, out_root=args.out)
+    result = run_pipeline(
+        args.pipeline, overrides=args.overrides, out_root=args.out, force=args.force
+    )
     _print_result(result)
     print(f'report: {result.report_md}')
     return 0
