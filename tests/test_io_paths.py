@@ -8,7 +8,7 @@ import pytest
 from disks import FILLER, fill, tmpfs
 
 from thermbench.errors import InputError
-from thermbench.io.paths import check_output_apart, write_atomic
+from thermbench.io.paths import check_output_apart, refuse_existing, write_atomic
 
 
 def test_output_equal_to_input_is_refused(tmp_path: Path) -> None:
@@ -96,3 +96,17 @@ def test_write_atomic_on_a_full_disk_raises_and_keeps_the_old_file(tmp_path: Pat
             write_atomic(out, 'x' * 100_000)
         assert out.read_text() == 'old'
         assert sorted(p.name for p in disk.iterdir()) == [FILLER, 'report.json']
+
+
+def test_refuse_existing_is_one_line_naming_the_first_output_and_force(tmp_path: Path) -> None:
+    a, b, c = tmp_path / 'a.json', tmp_path / 'b.png', tmp_path / 'c.png'
+    refuse_existing([a, b], force=False)  # nothing there
+    b.write_text('x')
+    (tmp_path / 'gone').symlink_to(tmp_path / 'nowhere')
+    c.write_text('x')
+    with pytest.raises(InputError) as err:
+        refuse_existing([a, b, c], force=False)
+    assert str(err.value) == f'{b} exists (and 1 more of its outputs); pass --force to replace it'
+    with pytest.raises(InputError, match='gone exists; pass --force'):
+        refuse_existing([tmp_path / 'gone'], force=False)  # a dangling link is there too
+    refuse_existing([a, b, c], force=True)

@@ -113,8 +113,10 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
     # A finished run's report is not replaced without --force (before: silently).
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
-    assert err.splitlines() == [f'thermbench run: error: {out / "report.md"} exists; pass '
-                                '--force to replace it (or choose another --out)']  # fmt: skip
+    assert err.splitlines() == [
+        f'thermbench run: error: {out / "report.md"} exists (and 1 more of its outputs); pass '
+        '--force to replace it'
+    ]
     assert (out / 'report.md').read_text() == md
     assert main([*argv, '--force']) == 0
     assert 'sequence reused' in capsys.readouterr().out

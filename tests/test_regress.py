@@ -110,3 +110,21 @@ def test_a_baseline_of_other_pipelines_is_refused(
     err = capsys.readouterr().err
     assert 'ci_dark_circle' in err and '--update-baseline' in err
     assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize('existing', ['junit', 'report'])
+def test_what_regress_would_write_over_is_refused_before_any_run_without_force(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], existing: str
+) -> None:
+    # Before: --junit and --summary were written over silently, and so was each report.
+    junit, out = tmp_path / 'junit.xml', tmp_path / 'out'
+    there = junit if existing == 'junit' else out / 'ci_dark_circle' / 'report.md'
+    there.parent.mkdir(parents=True, exist_ok=True)
+    there.write_text('kept')
+    pipeline = str(ROOT / 'pipelines' / 'ci_dark_circle.toml')
+    argv = ['regress', pipeline, '--baseline', str(BASELINE), '--out', str(out)]
+    assert main([*argv, '--junit', str(junit)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f'thermbench regress: error: {there} exists; pass --force to replace it']
+    assert there.read_text() == 'kept'
+    assert not (out / 'ci_dark_circle' / 'runs').exists()

@@ -51,7 +51,7 @@ from thermbench.evaluation.report import (
 from thermbench.evaluation.trajectory import AteResult, SessionAte, ate_session, read_tum
 from thermbench.groundtruth import IDENTITY as GT_IDENTITY
 from thermbench.io.options import arguments, check_fields, fill_tables, from_table, schema, specs
-from thermbench.io.paths import check_output_apart, write_atomic
+from thermbench.io.paths import check_output_apart, refuse_existing, write_atomic
 from thermbench.progress import status
 from thermbench.sim import SCENARIOS, SimOptions, simulate
 from thermbench.slam.options import SlamOptions
@@ -534,10 +534,7 @@ def refuse_report(out: Path) -> None:
         InputError: One of them exists; the message names it and ``--force``.
 
     """
-    for name in REPORT_FILES:
-        if (report := out / name).exists() or report.is_symlink():
-            msg = f'{report} exists; pass --force to replace it (or choose another --out)'
-            raise InputError(msg)
+    refuse_existing([out / name for name in REPORT_FILES], force=False)
 
 
 #: What a finished pipeline (or suite) writes last: the files ``--force`` guards.

@@ -25,7 +25,7 @@ from thermbench.cli.flags import add_flags, examples, from_flags
 from thermbench.errors import InputError
 from thermbench.evaluation.choices import FORMATS, EvaluateOptions
 from thermbench.io.options import arguments, check_fields
-from thermbench.io.paths import write_atomic
+from thermbench.io.paths import refuse_existing, write_atomic
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
@@ -146,9 +146,7 @@ def run(args: argparse.Namespace) -> int:
         from thermbench.evaluation.plots import figure_paths
 
         outputs += figure_paths(args.plot, args.fmt)
-    if not args.force and (existing := [str(p) for p in outputs if p.exists()]):
-        msg = f'{", ".join(existing)} exist(s); pass --force to replace'
-        raise InputError(msg)
+    refuse_existing(outputs, force=args.force)
     check_writable(files, folders=[args.plot] if args.plot is not None else [])
     with _warnings_after_success():
         gt, rows, sessions = _evaluate(args)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from thermbench.cli.ate import check_writable, write_result
 from thermbench.cli.flags import examples
 from thermbench.errors import InputError
+from thermbench.io.paths import refuse_existing
 
 if TYPE_CHECKING:
     from thermbench.evaluation.depth import DepthMetrics, DepthPairs
@@ -148,9 +149,7 @@ def run(args: argparse.Namespace) -> int:
             msg = f'--plot-frames must be at least 1, got {args.plot_frames}'
             raise InputError(msg)
         outputs.append(args.plot / f'depth_strip.{args.fmt}')
-    if not args.force and (existing := [str(p) for p in outputs if p.exists()]):
-        msg = f'{", ".join(existing)} exist(s); pass --force to replace'
-        raise InputError(msg)
+    refuse_existing(outputs, force=args.force)
     check_writable(outputs[:1] if args.json else [], folders=[args.plot] if args.plot else [])
     pairs = depth_pairs(args.pred, args.gt, factor=args.factor)
     with_truth: list[int] = []  # the strip shows images with ground truth only

@@ -74,13 +74,10 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run, print the table, write the reports; 1 when anything regressed."""
-    from thermbench.io.paths import write_atomic
+    from thermbench.io.paths import refuse_existing, write_atomic
     from thermbench.regress import junit_xml, regress, summary_markdown
 
-    outputs = [p for p in (args.junit, args.summary) if p is not None]
-    if not args.force and (there := next((p for p in outputs if p.exists()), None)):
-        msg = f'{there} exists; pass --force to replace it'
-        raise InputError(msg)
+    refuse_existing([p for p in (args.junit, args.summary) if p is not None], force=args.force)
     report = regress(
         args.pipelines,
         baseline=args.baseline,

@@ -17,6 +17,7 @@ from typing import Any
 
 from thermbench.cli.flags import examples
 from thermbench.errors import InputError
+from thermbench.io.paths import refuse_existing
 
 _BUILD = (
     'thermbench convert bag examples/data/bright_line.bag bright_line',
@@ -111,9 +112,7 @@ def _check_build_args(args: argparse.Namespace) -> None:
     if out.is_dir():
         msg = f'--output {out} is a directory; name the vocabulary file to write'
         raise InputError(msg)
-    if out.exists() and not args.force:
-        msg = f'{out} exists; pass --force to replace it'
-        raise InputError(msg)
+    refuse_existing([out], force=args.force)
 
 
 def run_build(args: argparse.Namespace) -> int:

@@ -24,6 +24,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from thermbench.errors import InputError
 from thermbench.geometry import matrix_to_pose
 from thermbench.io.bagformat import BAG_FORMATS, COMPRESSIONS, BagFormat
+from thermbench.io.paths import refuse_existing
 
 if TYPE_CHECKING:
     from types import TracebackType
@@ -125,9 +126,7 @@ class BagWriter:
         self._writer: Ros1Writer | Ros2Writer | None = None
         self._connections: dict[str, Connection] = {}
         self._seq: dict[str, int] = {}
-        if self.path.exists() and not force:
-            msg = f'{self.path} exists already; pass --force to replace it'
-            raise InputError(msg)
+        refuse_existing([self.path], force=force)
         if self.path.parent.exists() and not self.path.parent.is_dir():
             msg = f'cannot write {self.path}: {self.path.parent} is not a directory'
             raise InputError(msg)

@@ -9,8 +9,12 @@ were the input recording, or a folder holding it, the user's data would be gone.
 vocabulary, a baseline) is written: into a temporary file beside it, then renamed over
 it, so the file under its final name is either the old one or the complete new one.
 
-Deliberately not here: whether an output exists (``--force`` is each writer's own rule),
-and directories (``SequenceWriter`` and ``run-slam`` publish theirs by renaming).
+``refuse_existing`` is the one way a command refuses to replace what is there: one line
+naming the path and ``--force`` (exit 2). Which outputs a command guards, and when it
+checks them (before any work), is the command's own rule.
+
+Deliberately not here: directories (``SequenceWriter`` and ``run-slam`` publish theirs by
+renaming).
 """
 
 from __future__ import annotations
@@ -67,6 +71,24 @@ def check_output_apart(output: Path, inputs: Iterable[Path], *, what: str = 'the
             f'{what} {output} {how} the input {given}: writing there could destroy the input; '
             'choose an output outside it'
         )
+        raise InputError(msg)
+
+
+def refuse_existing(paths: Iterable[Path], *, force: bool) -> None:
+    """Refuse, unless ``force``, to replace any of ``paths`` that exists.
+
+    Raises:
+        InputError: ``PATH exists; pass --force to replace it`` for the first that exists
+            (a dangling link counts: replacing it would replace what it names), with how
+            many more of them do.
+
+    """
+    if force:
+        return
+    there = [p for p in paths if p.exists() or p.is_symlink()]
+    if there:
+        more = f' (and {len(there) - 1} more of its outputs)' if len(there) > 1 else ''
+        msg = f'{there[0]} exists{more}; pass --force to replace it'
         raise InputError(msg)
 
 
