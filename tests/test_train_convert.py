@@ -58,7 +58,17 @@ def test_a_trained_and_exported_model_runs_through_convert(
     config.write_text(CONFIG.format(sim=tmp_path / 'sim', out=tmp_path / 'run'))
     assert main(['train', str(config)]) == 0
     model = tmp_path / 'tiny.onnx'
-    assert main(['export', str(tmp_path / 'run' / 'best.pt'), '-o', str(model)]) == 0
+    export = ['export', str(tmp_path / 'run' / 'best.pt'), '-o', str(model)]
+    assert main(export) == 0
+    capsys.readouterr()
+    # Before: written over silently, and not atomically.
+    made = model.stat().st_mtime_ns
+    assert main(export) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f'thermbench export: error: {model} exists; pass --force to replace it']
+    assert model.stat().st_mtime_ns == made
+    assert main([*export, '--force']) == 0
+    assert model.stat().st_mtime_ns != made and not list(tmp_path.glob('.tiny.onnx*'))
     capsys.readouterr()
     assert main(['model', 'info', str(model)]) == 0
     info = capsys.readouterr().out

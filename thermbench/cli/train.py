@@ -13,7 +13,7 @@ from typing import Any
 
 from thermbench.cli.flags import examples
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.io.paths import check_output_apart
+from thermbench.io.paths import check_output_apart, refuse_existing
 
 _TRAIN = ('thermbench train thermbench/train/configs/tiny.toml',)
 _EXPORT = ('thermbench export runs/tiny/best.pt -o tiny.onnx --check-frames 2',)
@@ -53,6 +53,12 @@ def register(sub: Any) -> None:
     p.add_argument(
         '--export', type=Path, metavar='MODEL.onnx', help='export the best checkpoint at the end'
     )
+    p.add_argument(
+        '--force',
+        action='store_true',
+        help='replace the --export file if it exists (refused before training without it; a '
+        'run already in the output is continued with --resume, never replaced)',
+    )
     p.set_defaults(run=run_train)
 
     e: argparse.ArgumentParser = sub.add_parser(
@@ -80,6 +86,7 @@ def register(sub: Any) -> None:
         help='frames of the ONNX-vs-PyTorch rollout check (0 skips it; default 10)',
     )
     e.add_argument('--fps', action='store_true', help='also time it in onnxruntime (2 threads)')
+    e.add_argument('--force', action='store_true', help='replace the output if it exists')
     e.set_defaults(run=run_export)
 
 
@@ -111,6 +118,7 @@ def run_train(args: argparse.Namespace) -> int:
         check_output_apart(
             args.export, [*data_inputs(config), out / 'best.pt', out / 'last.pt'], what='--export'
         )
+        refuse_existing([args.export], force=args.force)
     _need_torch('train')
     from thermbench.train.trainer import train
 
@@ -128,28 +136,42 @@ def run_export(args: argparse.Namespace) -> int:
         msg = f'{args.checkpoint}: no such checkpoint'
         raise InputError(msg)
     check_output_apart(args.output, [args.checkpoint], what='--output')
+    refuse_existing([args.output], force=args.force)
     _need_torch('export')
     return _export(args.checkpoint, args.output, check_frames=args.check_frames, fps=args.fps)
 
 
 def _export(checkpoint: Path, out: Path, *, check_frames: int, fps: bool) -> int:
+    """Export and check into a file beside ``out``, renamed over it once the check passed."""
+    tmp = out.with_name(f'.{out.name}.tmp')
+    try:
+        line = _export_checked(checkpoint, tmp, check_frames=check_frames, fps=fps, shown=out)
+        tmp.replace(out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    print(line)
+    return 0
+
+
+def _export_checked(
+    checkpoint: Path, tmp: Path, *, check_frames: int, fps: bool, shown: Path
+) -> str:
     import numpy as np
 
     from thermbench.train.export import compare_rollout, export_onnx, measure_fps
     from thermbench.train.trainer import load_checkpoint
 
     model, ckpt = load_checkpoint(checkpoint)
-    export_onnx(model, out, config=ckpt.get('config'))
-    line = f'wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {model.config.name})'
+    export_onnx(model, tmp, config=ckpt.get('config'))
+    line = f'wrote {shown} ({tmp.stat().st_size / 1e6:.1f} MB, {model.config.name})'
     if check_frames > 0:
         c = model.config
         frames = np.random.default_rng(0).random((check_frames, c.height, c.width_px))
-        diff = compare_rollout(model, out, frames.astype(np.float32))
+        diff = compare_rollout(model, tmp, frames.astype(np.float32))
         if diff > 1e-3:
-            msg = f'{out}: ONNX differs from PyTorch by {diff:.2e} over {check_frames} frames'
+            msg = f'{shown}: ONNX differs from PyTorch by {diff:.2e} over {check_frames} frames'
             raise ThermbenchError(msg)
         line += f'; max |ONNX - PyTorch| over {check_frames} frames {diff:.1e}'
     if fps:
-        line += f'; {measure_fps(out):.0f} frames/s (onnxruntime, 2 threads)'
-    print(line)
-    return 0
+        line += f'; {measure_fps(tmp):.0f} frames/s (onnxruntime, 2 threads)'
+    return line
