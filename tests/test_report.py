@@ -151,8 +151,11 @@ def asdict_shallow(r: report.PipelineReport) -> dict[str, object]:
 def test_regress_summary_is_a_markdown_table_from_the_shared_helper() -> None:
     checks = [Check('p', 'rmse_median', None, 0.25, 0.03, 'lower', False, 'gone')]
     md = summary_markdown(RegressReport(checks=checks, errors={'q': 'boom'}))
-    assert '| p | rmse_median | - | 0.25 | **FAIL** | gone |' in md
-    assert '| q | (run) | - | - | **ERROR** | boom |' in md
+    assert '| p | rmse_median | m | - | 0.25 | **FAIL** | gone |' in md
+    assert '| q | (run) | - | - | - | **ERROR** | boom |' in md
+    said = RegressReport(checks=checks, reports={'p': Path('out/p/report.md')})
+    assert 'the spread: `out/p/report.md`.' in summary_markdown(said)
+    assert report.unit_of('ok_fraction_median') == '%' and report.unit_of('runs_failed') == 'count'
 
 
 def _defines(path: Path, names: set[str]) -> set[str]:

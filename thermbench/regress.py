@@ -36,7 +36,7 @@ from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.evaluation.report import markdown_table, number
+from thermbench.evaluation.report import markdown_table, number, unit_of
 from thermbench.io.paths import write_atomic
 from thermbench.pipeline import DEPTH_METRICS, Plan, check_out, execute, prepare_all
 from thermbench.progress import status
@@ -69,6 +69,8 @@ class RegressReport:
     checks: list[Check] = field(default_factory=list)
     errors: dict[str, str] = field(default_factory=dict)
     metrics: dict[str, dict[str, float | None]] = field(default_factory=dict)
+    #: Each pipeline's report.md (what was run, each run, the spread), where it ran.
+    reports: dict[str, Path] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -271,6 +273,7 @@ def regress(
             status(f'regress: {name} failed')
             continue
         report.metrics[name] = {k: result.metrics.get(k) for k in rules[name]}
+        report.reports[name] = result.report_md
         base = {} if update else stored[name]['metrics']
         for metric, rule in rules[name].items():
             report.checks.append(
@@ -365,11 +368,12 @@ def junit_xml(report: RegressReport) -> str:
 
 
 def summary_markdown(report: RegressReport) -> str:
-    """The report as a Markdown table."""
+    """The report as a Markdown table, units and each pipeline's own report named."""
     rows = [
         [
             c.pipeline,
             c.metric,
+            unit_of(c.metric) or '-',
             number(c.value, '{:.4g}'),
             number(c.baseline, '{:.4g}'),
             'pass' if c.passed else '**FAIL**',
@@ -377,8 +381,22 @@ def summary_markdown(report: RegressReport) -> str:
         ]
         for c in report.checks
     ]
-    rows += [[n, '(run)', '-', '-', '**ERROR**', e] for n, e in report.errors.items()]
+    rows += [[n, '(run)', '-', '-', '-', '**ERROR**', e] for n, e in report.errors.items()]
     verdict = 'passed' if report.passed else 'REGRESSED'
-    table = markdown_table(['pipeline', 'metric', 'value', 'baseline', 'result', 'detail'], rows)
+    head = ['pipeline', 'metric', 'unit', 'value', 'baseline', 'result', 'detail']
+    table = markdown_table(head, rows)
+    said = (
+        "Each value is the median (`_median`) or the largest (`_max`) over the pipeline's "
+        'ORB-SLAM3 runs; ORB-SLAM3 is not deterministic, so a value moves between runs within '
+        'its tolerance. What was run, each run and the spread: '
+        + ', '.join(f'`{p}`' for p in report.reports.values())
+        + '.\n'
+        if report.reports
+        else ''
+    )
     # An empty table ends in a blank line, as it always has.
-    return f'# thermbench regress: {verdict}\n\n{table}\n' + ('' if rows else '\n')
+    return (
+        f'# thermbench regress: {verdict}\n\n{table}\n'
+        + ('' if rows else '\n')
+        + (f'\n{said}' if said else '')
+    )

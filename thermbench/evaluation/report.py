@@ -374,6 +374,16 @@ class PipelineReport:
         return list(made) or [str(self.evaluate.get('align') or 'se3')]
 
 
+def unit_of(metric: str) -> str:
+    """The unit of a pipeline metric (``rmse_median``: ``m``; ``runs_failed``: ``count``)."""
+    if metric == 'runs_failed':
+        return 'count'
+    for m in (*ATE_METRICS, *DEPTH_METRICS):
+        if metric in {m.key, f'{m.key}_median', f'{m.key}_max'}:
+            return m.unit
+    return ''
+
+
 def spread(report: PipelineReport, metric: Metric) -> Spread | None:
     """Median, min and max over the runs of one number; for depth, its one value."""
     if report.session is not None and metric.key in report.session.summary:
