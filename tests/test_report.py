@@ -176,3 +176,10 @@ def test_no_other_module_formats_ate_results_or_pipeline_rows() -> None:
     moved = {'format_table', '_result_json', '_csv', '_COLUMNS', '_AXIS_ROWS', '_DEPTH_ROWS'}
     for module in ('cli/ate.py', 'pipeline.py', 'regress.py'):
         assert not _defines(PACKAGE / module, moved), module
+
+
+def test_the_sweep_figures_have_captions_of_their_own() -> None:
+    md = report.figures_markdown(['figures/ate_per_cell.png'], 'each cell', 'Sweep s')
+    assert md.startswith('![ate_per_cell](figures/ate_per_cell.png)\n\n*Figure 1. Sweep s: ')
+    assert 'ATE RMSE (metres) of each cell over its runs' in md
+    assert 'of x.' in report.caption('figures/new_figure.png', 'x')  # one not known yet

@@ -58,6 +58,7 @@ import numpy as np
 
 from thermbench import __version__
 from thermbench.errors import InputError, SlamError
+from thermbench.evaluation.report import figures_markdown
 from thermbench.io.options import arguments
 from thermbench.io.paths import check_output_apart, write_atomic
 from thermbench.pipeline import (
@@ -919,8 +920,8 @@ def _markdown(
             f'- {r["cell"][:12]} r{r["repeat"]:02d}: {r["error"]} (log: {r["log"]})' for r in failed
         ]
     if figures:
-        lines += ['', '## Figures', '']
-        lines += [f'![{f.stem}]({f.relative_to(result.out_dir)})' for f in figures]
+        shown = [str(f.relative_to(result.out_dir)) for f in figures]
+        lines += ['', '## Figures', '', figures_markdown(shown, 'each cell', f'Sweep {sweep.name}')]
     return '\n'.join(lines) + '\n'
 
 

@@ -322,6 +322,11 @@ CAPTIONS = {
     'axis_errors': 'Error per axis, |e_x|, |e_y|, |e_z| (metres), against time (seconds) for '
     "{subject}; each dashed line and its legend entry (ME) is that estimate's mean error on "
     'that axis.',
+    # thermbench sweep's figures
+    'ate_per_cell': 'ATE RMSE (metres) of {subject} over its runs: the line is the median, the '
+    'box the quartiles, the whiskers reach 1.5 IQR, circles are runs beyond them.',
+    'tracked_per_cell': 'Share of frames ORB-SLAM3 tracked OK (0 to 1), the median over the '
+    'runs of {subject}.',
 }
 _STATE_WORDS = {'partial': 'interrupted', 'failed': 'marked failed'}
 
@@ -583,7 +588,7 @@ def caption(figure: str, subject: str) -> str:
     return text.format(subject=subject)
 
 
-def _pictures(figures: Sequence[str], subject: str, title: str) -> str:
+def figures_markdown(figures: Sequence[str], subject: str, title: str) -> str:
     """Each figure with ``Figure N. <title>: <caption>`` under it."""
     blocks = []
     for n, f in enumerate(figures, 1):
@@ -656,7 +661,7 @@ def pipeline_markdown(report: PipelineReport) -> str:
     if report.figures:
         parts += [
             '## Figures',
-            _pictures(report.figures, 'each run (its own colour)', figure_title(report)),
+            figures_markdown(report.figures, 'each run (its own colour)', figure_title(report)),
         ]
     return '\n\n'.join(parts) + '\n'
 
@@ -770,7 +775,8 @@ def suite_markdown(
     parts += ['Per-pipeline reports (each run, coverage, map resets):\n' + listed]
     if figures:
         title = f'{name}, {", ".join(figure_title(m) for m in members)}'
-        parts += ['## Figures', _pictures(figures, "each pipeline's median run (by RMSE)", title)]
+        subject = "each pipeline's median run (by RMSE)"
+        parts += ['## Figures', figures_markdown(figures, subject, title)]
     return '\n\n'.join(parts) + '\n'
 
 
