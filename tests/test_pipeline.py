@@ -168,7 +168,7 @@ def test_compare_bright_suite_reports_rgbd_and_thermal_side_by_side(
     assert '| item | bright_rgbd | bright_thermal |' in md and '| runs | 1 of 1 runs |' in md
     for n, fig in enumerate(report['figures'], 1):
         assert (tmp_path / 'compare_bright' / fig['path']).stat().st_size > 10_000
-        assert f'*Figure {n}. compare_bright, bright_rgbd' in md
+        assert f'*Figure {n}. compare_bright (bright_rgbd, ' in md
     assert report['members']['bright_thermal']['runs_evaluated'] == 1
 
 

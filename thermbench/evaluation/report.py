@@ -774,7 +774,7 @@ def suite_markdown(
     listed = '\n'.join(f'- {n}: [{link}](../{link})' for n, link in links)
     parts += ['Per-pipeline reports (each run, coverage, map resets):\n' + listed]
     if figures:
-        title = f'{name}, {", ".join(figure_title(m) for m in members)}'
+        title = f'{name} ({"; ".join(figure_title(m) for m in members)})'
         subject = "each pipeline's median run (by RMSE)"
         parts += ['## Figures', figures_markdown(figures, subject, title)]
     return '\n\n'.join(parts) + '\n'
