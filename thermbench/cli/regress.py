@@ -21,9 +21,9 @@ def register(sub: Any) -> None:
         'results instead.',
         epilog=examples(
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
-            '--update-baseline --set slam.runs=1 --out out',
+            '--update-baseline --set slam.runs=1',
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
-            '--set slam.runs=1 --out out --junit junit.xml --summary summary.md --force',
+            '--set slam.runs=1 --junit junit.xml --summary summary.md --force',
         ),
     )
     p.add_argument(
