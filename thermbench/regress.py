@@ -44,7 +44,7 @@ from typing import Any
 
 from thermbench import __version__
 from thermbench.errors import InputError, ThermbenchError
-from thermbench.evaluation.report import markdown_table, number
+from thermbench.evaluation.report import markdown_table, number, unit_of
 from thermbench.io.paths import write_atomic
 from thermbench.pipeline import DEPTH_METRICS, check_out, execute, prepare_all
 from thermbench.progress import status
@@ -79,6 +79,8 @@ class RegressReport:
     checks: list[Check] = field(default_factory=list)
     errors: dict[str, str] = field(default_factory=dict)
     metrics: dict[str, dict[str, float | None]] = field(default_factory=dict)
+    #: Each pipeline's report.md (what was run, each run, the spread), where it ran.
+    reports: dict[str, Path] = field(default_factory=dict)
 
     @property
     def passed(self) -> bool:
@@ -249,16 +251,18 @@ def regress(
     overrides: list[str] | None = None,
     out_root: Path = Path('out/regress'),
     update: bool = False,
+    force: bool = False,
 ) -> RegressReport:
     """Run the pipelines and compare them with ``baseline`` (or rewrite it with ``update``).
 
     Every pipeline, its ``[regress]`` table, the baseline and ``out_root`` are checked
-    before the first pipeline runs.
+    before the first pipeline runs; a pipeline's report already in ``out_root`` is replaced
+    only with ``force``, as ``thermbench run`` does.
 
     Raises:
         InputError: Bad pipelines or rules, a baseline that is not one, one from other
-            pipelines or without a value a rule needs, or an ``out_root`` that overlaps
-            an input.
+            pipelines or without a value a rule needs, an ``out_root`` that overlaps an
+            input, or (without ``force``) one that holds a pipeline's report.
         ThermbenchError: ``update`` with a pipeline that failed, a run that failed or a
             metric that could not be measured (the baseline is left as it was).
 
@@ -275,13 +279,13 @@ def regress(
     if not update:
         _check_covers(baseline, stored, rules)
     for plan in plans:
-        check_out(plan, out_root)
+        check_out(plan, out_root, force=force)
     report = RegressReport()
     for position, plan in enumerate(plans, 1):
         name = plan.pipe.name
         status(f'regress: pipeline {position}/{len(plans)} {name}')
         try:
-            result = execute(plan, out_root=out_root)
+            result = execute(plan, out_root=out_root, force=force)
         except ThermbenchError as err:
             report.errors[name] = str(err)
             status(f'regress: {name} failed')
@@ -296,6 +300,7 @@ def regress(
             runs=plan.slam.runs,
             runs_dir=result.out_dir / 'runs',
         )
+        report.reports[name] = result.report_md
     if update:
         _write_baseline(baseline, stored, {p.pipe.name: p.pipe.path for p in plans}, report)
     return report
@@ -480,11 +485,12 @@ def junit_xml(report: RegressReport) -> str:
 
 
 def summary_markdown(report: RegressReport) -> str:
-    """The report as a Markdown table."""
+    """The report as a Markdown table, units and each pipeline's own report named."""
     rows = [
         [
             c.pipeline,
             c.metric,
+            unit_of(c.metric) or '-',
             number(c.value, '{:.4g}'),
             number(c.baseline, '{:.4g}'),
             'pass' if c.passed else '**FAIL**',
@@ -492,8 +498,22 @@ def summary_markdown(report: RegressReport) -> str:
         ]
         for c in report.checks
     ]
-    rows += [[n, '(run)', '-', '-', '**ERROR**', e] for n, e in report.errors.items()]
+    rows += [[n, '(run)', '-', '-', '-', '**ERROR**', e] for n, e in report.errors.items()]
     verdict = 'passed' if report.passed else 'REGRESSED'
-    table = markdown_table(['pipeline', 'metric', 'value', 'baseline', 'result', 'detail'], rows)
+    head = ['pipeline', 'metric', 'unit', 'value', 'baseline', 'result', 'detail']
+    table = markdown_table(head, rows)
+    said = (
+        "Each value is the median (`_median`) or the largest (`_max`) over the pipeline's "
+        'ORB-SLAM3 runs; ORB-SLAM3 is not deterministic, so a value moves between runs within '
+        'its tolerance. What was run, each run and the spread: '
+        + ', '.join(f'`{p}`' for p in report.reports.values())
+        + '.\n'
+        if report.reports
+        else ''
+    )
     # An empty table ends in a blank line, as it always has.
-    return f'# thermbench regress: {verdict}\n\n{table}\n' + ('' if rows else '\n')
+    return (
+        f'# thermbench regress: {verdict}\n\n{table}\n'
+        + ('' if rows else '\n')
+        + (f'\n{said}' if said else '')
+    )

@@ -26,9 +26,9 @@ def register(sub: Any) -> None:
         '[regress] table. --update-baseline records the results instead.',
         epilog=examples(
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
-            '--update-baseline --set slam.runs=1 --out out',
+            '--update-baseline --set slam.runs=1',
             'thermbench regress pipelines/ci_bright_line.toml --baseline my_baseline.json '
-            '--set slam.runs=1 --out out --junit junit.xml --summary summary.md',
+            '--set slam.runs=1 --junit junit.xml --summary summary.md --force',
         )
         + '  (a sweep file, alone, the same way: thermbench regress pipelines/sweep_ci.toml '
         '--baseline sweep.json --workers 2, after a first run with --update-baseline)\n',
@@ -55,6 +55,12 @@ def register(sub: Any) -> None:
     )
     p.add_argument('--junit', type=Path, metavar='FILE', help='write JUnit XML')
     p.add_argument('--summary', type=Path, metavar='FILE', help='write a Markdown summary')
+    p.add_argument(
+        '--force',
+        action='store_true',
+        help="replace the pipelines' reports in --out and the --junit and --summary files "
+        '(without it, any of them already there is refused before a pipeline runs)',
+    )
     p.add_argument(
         '--set',
         dest='overrides',
@@ -103,6 +109,7 @@ def _report(args: argparse.Namespace) -> RegressReport:
             overrides=args.overrides,
             out_root=args.out,
             update=args.update_baseline,
+            force=args.force,
         )
     if len(args.pipelines) > 1:
         msg = (
@@ -131,9 +138,10 @@ def _report(args: argparse.Namespace) -> RegressReport:
 
 def run(args: argparse.Namespace) -> int:
     """Run, print the table, write the reports; 1 when anything regressed."""
-    from thermbench.io.paths import write_atomic
+    from thermbench.io.paths import refuse_existing, write_atomic
     from thermbench.regress import junit_xml, summary_markdown
 
+    refuse_existing([p for p in (args.junit, args.summary) if p is not None], force=args.force)
     report = _report(args)
     if args.update_baseline:
         for name, metrics in report.metrics.items():
