@@ -2,7 +2,9 @@
 
 Frames are resized to the model's input size and predictions back to the camera's, the
 depth in inverse depth (so near surfaces keep their edges and no sample averages a
-near and a far value into a phantom surface between them). The runner resets the state
+near and a far value into a phantom surface between them), the refined image by a
+guided fit of its tone mapping applied to the full-size frame (``upsample``: sharp, no
+border band). The runner resets the state
 when asked (a new sequence, an FFC event) and by itself after a gap in time.
 
 Deliberately not here: what a model must expose (``contract``, checked before a session
@@ -20,6 +22,7 @@ import cv2
 import numpy as np
 
 from thermbench.depth.contract import INPUT_KEY, OUTPUT_KEY, ModelError, check_model, state_shapes
+from thermbench.depth.upsample import guided_upsample
 from thermbench.errors import InputError
 
 if TYPE_CHECKING:
@@ -28,6 +31,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 Provider = Literal['cpu', 'cuda', 'auto']
+Upsample = Literal['guided', 'linear']
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,11 @@ class DepthModel:
         max_gap_s: A frame more than this after the previous one starts afresh (the state
             no longer describes what the camera sees).
         need_depth, need_refined: Outputs the caller will use (checked here).
+        refined_upsample: How the refined image reaches the camera's size: ``guided``
+            (its tone mapping fitted at the model's size and applied to the full-size
+            frame, the border band refitted from the interior; also at the model's own
+            size) or ``linear`` (the model's image interpolated, as it was: blurred, with
+            the network's bright border).
 
     Raises:
         ModelError: The model breaks the contract or lacks a needed output.
@@ -92,6 +101,7 @@ class DepthModel:
         max_gap_s: float = 0.5,
         need_depth: bool = False,
         need_refined: bool = False,
+        refined_upsample: Upsample = 'guided',
     ) -> None:
         import onnxruntime as ort
 
@@ -101,6 +111,7 @@ class DepthModel:
         self.frame_size = frame_size
         self.size = self.contract.size or frame_size
         self.max_gap_s = max_gap_s
+        self.refined_upsample = refined_upsample
         options = ort.SessionOptions()
         options.log_severity_level = 3
         if threads is not None:
@@ -159,7 +170,7 @@ class DepthModel:
                 )
                 self.reset()
             self._last_stamp = stamp_s
-        x = self.contract.normalisation.apply(raw)
+        x = full = self.contract.normalisation.apply(raw)
         if (w, h) != self.size:
             shrink = self.size[0] < w or self.size[1] < h
             x = cv2.resize(  # type: ignore[assignment]
@@ -184,7 +195,7 @@ class DepthModel:
             self._state[state.input] = out
         self.frames += 1
         depth = self._depth(named['depth']) if 'depth' in named else None
-        refined = self._refined(named['refined']) if 'refined' in named else None
+        refined = self._refined(named['refined'], x, full) if 'refined' in named else None
         return Prediction(depth, refined)
 
     def _finite(self, out: npt.NDArray[Any], name: str) -> npt.NDArray[np.float32]:
@@ -222,9 +233,13 @@ class DepthModel:
             inv = np.asarray(cv2.resize(inv, self.frame_size, interpolation=cv2.INTER_LINEAR))
         return (1.0 / np.clip(inv, lo, hi)).astype(np.float32)
 
-    def _refined(self, out: npt.NDArray[Any]) -> npt.NDArray[np.uint8]:
+    def _refined(
+        self, out: npt.NDArray[Any], x: npt.NDArray[np.float32], full: npt.NDArray[np.float32]
+    ) -> npt.NDArray[np.uint8]:
         values = self._finite(out, 'refined')
-        if values.shape[::-1] != self.frame_size:
+        if self.refined_upsample == 'guided' and values.shape == x.shape:
+            values = guided_upsample(x, values, full)
+        elif values.shape[::-1] != self.frame_size:
             values = np.asarray(
                 cv2.resize(values, self.frame_size, interpolation=cv2.INTER_LINEAR), np.float32
             )
