@@ -3,8 +3,11 @@
     python benchmarks/refine_real.py [--clips optris,boson] [--min-fast 0] [--no-model]
 
 For every refiner in ``thermbench.thermal.refine`` (defaults), the bundled model's
-``refined`` image (``model``, ``model+clahe``) and two references, on each real clip in
-``tests/data``:
+``refined`` image at the camera's size as convert makes it (``model``, ``model+clahe``:
+the network's tone mapping fitted at 160x128 and applied to the full-size frame,
+``thermbench.depth.upsample``), the same image enlarged by linear interpolation as it
+was before (``model:linear``, ``model:linear+clahe``) and two references, on each real
+clip in ``tests/data``:
 
 - ``optris``: 50 consecutive raw frames of a handheld Optris PI450 over a desk, 382x288
   (``tests/data/thermalvis_optris``); the camera moves about 6 px per frame.
@@ -22,6 +25,7 @@ first frame:
   in every 35-px cell where FAST 20 finds nothing, the corners FAST 7 finds;
 - ``inliers``: of those, the fundamental-matrix RANSAC inliers (1 px, 0.99);
 - ``|dB|``: mean absolute change of the image's mean brightness (grey levels);
+- ``border``: share of the outer 2 rows and columns at 250 or above (mean over frames);
 - ``ms``: time per frame of the refiner on that clip (median; the model on CPU).
 
 References: ``minmax`` (per-frame min-max, FLIR's basic AGC) and ``percentile+clahe``
@@ -42,7 +46,7 @@ import cv2
 import numpy as np
 
 from thermbench.depth.registry import resolve_model
-from thermbench.depth.runner import DepthModel
+from thermbench.depth.runner import DepthModel, Upsample
 from thermbench.thermal import DEFAULT_REFINE, REFINE_METHODS, parse_refiner
 
 DATA = Path(__file__).resolve().parents[1] / 'tests' / 'data'
@@ -55,6 +59,8 @@ REFERENCES = ('minmax', 'percentile+clahe')
 FORMER_DEFAULT = 'temporal:clip=2'
 #: ORB-SLAM3's grid cell for its FAST fallback, in pixels.
 CELL_PX = 35
+#: The model's image at the camera's size (guided), and enlarged linearly as before.
+MODEL_ROWS = ['model', 'model+clahe', 'model:linear', 'model:linear+clahe']
 
 
 def load_clip(name: str) -> list[np.ndarray]:
@@ -125,10 +131,13 @@ def pair_stats(images: list[np.ndarray], extract: Extractor) -> dict[str, float]
             inliers.append(kept)
         prev = (kp, desc)
     brightness = np.array([float(i.mean()) for i in images])
+    rings = [np.concatenate([i[:2].ravel(), i[-2:].ravel(), i[:, :2].ravel(), i[:, -2:].ravel()])
+             for i in images]  # fmt: skip
     return {
         'matches': float(np.mean(matches)),
         'inliers': float(np.mean(inliers)),
         'db': float(np.mean(np.abs(np.diff(brightness)))),
+        'border': float(np.mean([np.mean(r >= 250) for r in rings])),
     }
 
 
@@ -143,10 +152,14 @@ def refine_classical(spec: str, frames: list[np.ndarray]) -> tuple[list[np.ndarr
     return images, 1000 * float(np.median(times))
 
 
-def refine_model(after: str | None, frames: list[np.ndarray]) -> tuple[list[np.ndarray], float]:
+def refine_model(
+    after: str | None, frames: list[np.ndarray], upsample: Upsample = 'guided'
+) -> tuple[list[np.ndarray], float]:
     """The bundled model's ``refined`` image (then ``after``), as ``convert`` makes it."""
     h, w = frames[0].shape
-    model = DepthModel(resolve_model(None), frame_size=(w, h), need_refined=True)
+    model = DepthModel(
+        resolve_model(None), frame_size=(w, h), need_refined=True, refined_upsample=upsample
+    )
     post = parse_refiner(after) if after else None
     images, times = [], []
     for raw in frames:
@@ -162,15 +175,17 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--clips', default=','.join(CLIPS))
     parser.add_argument('--min-fast', type=int, default=0, help='FAST fallback (0: none)')
-    parser.add_argument('--no-model', action='store_true', help='leave out model, model+clahe')
+    parser.add_argument('--no-model', action='store_true', help='leave out the model rows')
     args = parser.parse_args()
     extract = Extractor(args.min_fast)
     clips = {name: load_clip(name) for name in args.clips.split(',')}
     rows: dict[str, dict[str, dict[str, float]]] = {}
     for name, frames in clips.items():
-        for spec in methods(frames) + ([] if args.no_model else ['model', 'model+clahe']):
+        for spec in methods(frames) + ([] if args.no_model else MODEL_ROWS):
             if spec.startswith('model'):
-                images, ms = refine_model(spec.partition('+')[2] or None, frames)
+                head, _, after = spec.partition('+')
+                upsample: Upsample = 'linear' if head == 'model:linear' else 'guided'
+                images, ms = refine_model(after or None, frames, upsample)
             else:
                 images, ms = refine_classical(spec, frames)
             label = 'fixed' if spec.startswith('fixed:') else spec
@@ -178,7 +193,7 @@ def main() -> int:
     head = ['method']
     for name, frames in clips.items():
         h, w = frames[0].shape
-        head += [f'{name} ({len(frames)} fr, {w}x{h}) matches', 'inliers', '|dB|', 'ms']
+        head += [f'{name} ({len(frames)} fr, {w}x{h}) matches', 'inliers', '|dB|', 'border', 'ms']
     print('| ' + ' | '.join(head) + ' |')
     print('|' + '---|' * len(head))
     for label, per_clip in rows.items():
@@ -186,6 +201,7 @@ def main() -> int:
         for name in clips:
             r = per_clip[name]
             cells += [f'{r["matches"]:.0f}', f'{r["inliers"]:.0f}', f'{r["db"]:.2f}']
+            cells.append(f'{r["border"]:.2f}')
             cells.append(f'{r["ms"]:.1f}')
         print('| ' + ' | '.join(cells) + ' |')
     print()
