@@ -42,6 +42,7 @@ def test_the_refined_image_spans_the_grey_scale_and_carries_corners(
     meta = json.loads((dark_circle_thermal_only / 'thermbench.json').read_text())
     assert meta['options']['refine'] == 'model'
     assert Path(meta['model']['depth']['path']) == resolve_model(None)
+    assert meta['model']['depth']['refined_upsample'] == 'guided'
 
 
 def test_orbslam3_tracks_dark_circle_on_the_models_depth_and_image(

@@ -107,7 +107,7 @@ def clip(request: pytest.FixtureRequest) -> str:
 def test_the_refined_image_has_the_cameras_size_and_no_saturated_border(clip: str) -> None:
     x, y = _last_refined(clip, 'guided')
     assert y.shape == x.shape
-    assert _saturated_border(y) < 0.15, clip  # measured: optris 0.03, boson 0.07
+    assert _saturated_border(y) < 0.15, clip  # measured: optris 0.00, boson 0.01
     # The interpolated 160x128 image, as before: 0.45 and 0.30 saturated.
     assert _saturated_border(_last_refined(clip, 'linear')[1]) > 0.25, clip
 
@@ -124,6 +124,6 @@ def test_the_refined_image_has_no_halo_beyond_the_inputs_own_on_the_moving_optri
 def test_the_refined_image_carries_the_cameras_fine_detail(clip: str) -> None:
     x, y = _last_refined(clip, 'guided')
     linear = _last_refined(clip, 'linear')[1]
-    # measured: guided 0.78 (optris), 0.96 (boson); interpolated 0.30, 0.22
+    # measured: guided 0.74 (optris), 0.94 (boson); interpolated 0.30, 0.22
     assert _detail(y, x) > 0.6, clip
     assert _detail(linear, x) < 0.45, clip

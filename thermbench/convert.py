@@ -711,6 +711,7 @@ def _model_report(*models: DepthModel | None) -> dict[str, Any] | None:
             'frames': m.frames,
             'resets': m.resets,
             'metadata': m.contract.metadata,
+            **({'refined_upsample': m.refined_upsample} if m.contract.refined else {}),
         }
         for role, m in zip(('depth', 'refine'), models, strict=True)
         if m is not None

@@ -3,10 +3,12 @@
 A refinement network runs at its own small size (160x128 for the bundled T-RefNet); its
 image enlarged by interpolation is blurred, and the network's padding leaves a bright
 band along the border. ``guided_upsample`` keeps what the network does (its local tone
-mapping) and takes the detail from the camera's own frame: in every window of the
-model-size frame it fits ``refined ~ a * input + b`` (least squares, ridge ``eps`` on
+mapping) and takes the detail from the camera's own frame: it equalises the model-size
+input's histogram (the same curve serves the full-size frame), fits ``refined ~ a *
+equalised + b`` in every window of the model-size frame (least squares, ridge ``eps`` on
 ``a``: He, Sun and Tang's guided filter), smooths ``a`` and ``b``, enlarges them (they
-vary slowly, so interpolation loses nothing) and applies them to the full-size input.
+vary slowly, so interpolation loses nothing) and applies them to the full-size
+equalised frame.
 The fit leaves out an outer ``band`` of the model's image, where the padding artefact
 lives, and that band takes the coefficients of the interior next to it. At the model's
 own size the network's image is kept as it is, its band alone replaced by the fit.
@@ -28,8 +30,8 @@ if TYPE_CHECKING:
 
 #: Window radius of the fit, in model pixels (a 9x9 window, twice: fit, then smoothing).
 RADIUS = 4
-#: Ridge on the local gain, in squared units of the [0, 1] input; measured on the real
-#: Optris and Boson clips (benchmarks/refine_real.py), see docs/model-contract.md.
+#: Ridge on the local gain, in squared units of the equalised [0, 1] input (keeps the
+#: gain finite in flat windows; see docs/model-contract.md for what was measured).
 EPS = 1e-4
 #: Outer band of the model's image left out of the fit (model pixels): the bundled
 #: T-RefNet's padding brightens its outer 3 rows and columns (measured on real frames).
@@ -44,6 +46,7 @@ def guided_upsample(
     radius: int = RADIUS,
     eps: float = EPS,
     band: int = BAND,
+    curve: bool = True,
 ) -> npt.NDArray[np.float32]:
     """``target_low``'s tone mapping of ``guide_low``, applied to ``guide``, in [0, 1].
 
@@ -56,6 +59,10 @@ def guided_upsample(
             amplified without bound).
         band: Outer model pixels left out of the fit; 0 keeps every pixel. A band that
             leaves fewer than ``2 * radius + 1`` pixels across is narrowed to fit.
+        curve: Fit the local linear model on the model-size frame's histogram
+            equalisation (``equalise``, applied to both sizes) rather than on the
+            min-max input: the ridge then acts on equalised contrast, not on the little
+            span a hot object leaves to a wall.
 
     Returns:
         The refined image (H, W), float32 in [0, 1]. Where ``guide`` is the model's own
@@ -67,6 +74,10 @@ def guided_upsample(
     inner = (slice(band, h - band), slice(band, w - band))
     x = np.asarray(guide_low[inner], np.float32)
     y = np.asarray(target_low[inner], np.float32)
+    if curve:
+        eq = equalise(x, span=(float(guide.min()), float(guide.max())))
+        x = apply_curve(eq, x)
+        guide = apply_curve(eq, guide)
     size = (2 * radius + 1, 2 * radius + 1)
 
     def mean(a: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
@@ -93,3 +104,32 @@ def guided_upsample(
         # At the model's own size the network's image is kept; only its band is refitted.
         out[inner] = np.clip(target_low[inner], 0.0, 1.0)
     return np.asarray(out, np.float32)
+
+
+def equalise(
+    x_low: npt.NDArray[np.float32], *, span: tuple[float, float] | None = None
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]]:
+    """The model-size frame's own histogram equalisation, as a curve (levels, cdf).
+
+    Each distinct level of ``x_low`` maps to the share of pixels below it (ties at their
+    middle): a wall that holds half the frame spans half the output range however
+    little of the input's span a hot object leaves it. ``span`` (the full-size frame's
+    min and max, which area down-sampling pulls in) is mapped to 0 and 1.
+    """
+    levels, counts = np.unique(x_low.ravel(), return_counts=True)
+    cdf = (np.cumsum(counts) - 0.5 * counts) / x_low.size
+    if span is not None:
+        lo, hi = span
+        if lo < levels[0]:
+            levels, cdf = np.r_[lo, levels], np.r_[0.0, cdf]
+        if hi > levels[-1]:
+            levels, cdf = np.r_[levels, hi], np.r_[cdf, 1.0]
+    return levels.astype(np.float32), cdf.astype(np.float32)
+
+
+def apply_curve(
+    curve: tuple[npt.NDArray[np.float32], npt.NDArray[np.float32]], x: npt.NDArray[np.float32]
+) -> npt.NDArray[np.float32]:
+    """``x`` through the curve, interpolated between its levels (clamped at its ends)."""
+    levels, cdf = curve
+    return np.interp(x, levels, cdf).astype(np.float32)
