@@ -170,3 +170,28 @@ def test_interrupted_simulation_leaves_no_bag(
     monkeypatch.setattr(record, 'cast', interrupt_after_a_few)
     assert main(['simulate', 'bright_line', str(tmp_path / 'x.mcap'), *SMALL]) == 130
     assert list(tmp_path.iterdir()) == []
+
+
+def test_street_walk_bag_has_a_cold_sky_without_depth_above_a_measured_street(
+    tmp_path: Path,
+) -> None:
+    import numpy as np
+    from bagread import image, read_bag
+
+    out = tmp_path / 'street.bag'
+    argv = ['simulate', 'street_walk', str(out), '--duration', '0.5', '--thermal-resolution']
+    assert main([*argv, '96x80', '--rgb-resolution', '96x72']) == 0
+    rec = read_bag(out)
+    thermal = np.stack([image(m).astype(float) for _, m in rec.messages['/thermal/image_raw']])
+    depth = np.stack(
+        [image(m) for _, m in rec.messages['/camera/aligned_depth_to_color/image_raw']]
+    )
+    # The sky: over 1500 counts (30 K) colder than the median of every frame, where the
+    # coldest surface (bare metal reflecting the sky) is about 15 K below it; and the top
+    # row of every depth frame is in good part the sky, without depth.
+    assert all(np.mean(f < np.median(f) - 1500) > 0.01 for f in thermal)
+    assert all(np.mean(d[0] == 0) > 0.2 for d in depth)
+    # Below it the paving, the near facade and the cars are measured, to about 10 m.
+    valid = depth[depth > 0]
+    assert (depth > 0).mean() > 0.2
+    assert valid.max() <= 12_000  # 10 m, plus the stereo error at that range

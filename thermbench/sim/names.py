@@ -5,4 +5,9 @@
 
 from __future__ import annotations
 
-SCENARIO_NAMES: tuple[str, ...] = ('bright_line', 'dark_circle', 'uav_corridor')
+SCENARIO_NAMES: tuple[str, ...] = (
+    'bright_line',
+    'dark_circle',
+    'uav_corridor',
+    'street_walk',
+)

@@ -259,7 +259,7 @@ def simulate(
     model = ThermalModel(ffc_interval_s=options.ffc_interval_s)
     thermal = ThermalSensor(rig.thermal.width, rig.thermal.height, model, r_therm, duration)
     color = ColorSensor(r_color)
-    depth = DepthSensor(r_depth, fx=rig.color.fx)
+    depth = DepthSensor(r_depth, fx=rig.color.fx, max_range_m=scenario.depth_range_m)
     t_body_color = rig.t_body_thermal @ rig.t_thermal_color
 
     summary = SimSummary(

@@ -1,7 +1,8 @@
 """Scenes of axis-aligned rectangles and boxes, ray cast in numpy.
 
-Rooms, corridors and the objects in them are built from axis-aligned rectangles
-(``Quad``); a box is six of them. That is enough for the paper's indoor scenarios, keeps
+Rooms, corridors, streets and the objects in them are built from axis-aligned rectangles
+(``Quad``); a box is six of them. That is enough for the paper's indoor scenarios and a
+street (the sky is what a ray that hits nothing sees: it is at infinity), keeps
 the ray cast a handful of vectorised array operations per rectangle, and gives every hit
 two in-plane world coordinates that anchor the procedural textures to the surface.
 
@@ -94,6 +95,11 @@ class Scene:
         ambient: Illuminance everywhere (0.01 is a dark room, 1.0 a lit one).
         reflected_c: Temperature that low-emissivity surfaces reflect (degrees Celsius).
         seed: Seeds the surface textures.
+        sky_c: What the thermal camera sees where a ray hits nothing: the sky at infinity
+            outdoors (a clear sky reads far below the air temperature); None sees
+            ``reflected_c`` (indoors every ray hits a surface).
+        sky_rgb: The colour of those rays in the colour camera (times ``ambient``); black
+            by default.
 
     """
 
@@ -103,6 +109,8 @@ class Scene:
     ambient: float = 1.0
     reflected_c: float = 10.0
     seed: int = 0
+    sky_c: float | None = None
+    sky_rgb: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def material(self, mat: Material) -> int:
         """Register a material and return its index."""

@@ -39,7 +39,8 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
 
     Surface temperature is the material's mean, a vertical gradient, a large blotchy and a
     fine surface-anchored pattern and the joints; low-emissivity surfaces mostly reflect
-    ``scene.reflected_c`` (aluminium foil reads cold). Misses see the reflected temperature.
+    ``scene.reflected_c`` (aluminium foil reads cold). Misses see the sky (``scene.sky_c``),
+    or the reflected temperature where the scene has no sky.
     """
     u, v = hits.surface_uv()
     seed = _texture_seed(scene, hits, 1)
@@ -47,7 +48,8 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
     amp = _material_table(scene, hits, 'temperature_texture_k', 0.0)
     fine = fbm(u / scale, v / scale, seed, octaves=3)
     coarse = fbm(u / (6 * scale), v / (6 * scale), seed + np.uint32(17), octaves=2)
-    temp = _material_table(scene, hits, 'temperature_c', scene.reflected_c)
+    sky = scene.reflected_c if scene.sky_c is None else scene.sky_c
+    temp = _material_table(scene, hits, 'temperature_c', sky)
     temp = temp + amp * (fine + 2.0 * coarse)
     temp += _material_table(scene, hits, 'temperature_gradient_k_per_m', 0.0) * (
         hits.point[..., 2] - np.float32(1.2)
@@ -71,17 +73,17 @@ def _seam_field(scene: Scene, hits: Hits, u: F32, v: F32) -> F32:
 
 
 def albedo_rgb(scene: Scene, hits: Hits) -> F32:
-    """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]."""
+    """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]; misses: ``scene.sky_rgb``."""
     u, v = hits.surface_uv()
     seed = _texture_seed(scene, hits, 2)
     scale = _material_table(scene, hits, 'albedo_scale_m', 1.0)
     pattern = fbm(u / scale, v / scale, seed, octaves=3)
-    base = _material_table(scene, hits, 'albedo', 0.0)
+    base = _material_table(scene, hits, 'albedo', 1.0)  # times the sky's colour
     tex = _material_table(scene, hits, 'albedo_texture', 0.0)
     alb = base * (1 + tex * pattern) + _seam_field(scene, hits, u, v) * _material_table(
         scene, hits, 'seam_albedo', 0.0
     )
-    tints = np.array([m.tint for m in scene.materials] + [(0.0, 0.0, 0.0)], dtype=np.float32)
+    tints = np.array([m.tint for m in scene.materials] + [scene.sky_rgb], dtype=np.float32)
     out: F32 = np.clip(alb[..., None] * tints[hits.material], 0.0, 1.0).astype(np.float32)
     return out
 
