@@ -13,7 +13,7 @@ from bagread import image, read_bag
 from thermbench.cli.main import main
 
 EXAMPLES = Path(__file__).parents[1] / 'examples' / 'data'
-NAMES = ['bright_line', 'dark_circle', 'uav_corridor']
+NAMES = ['bright_line', 'dark_circle', 'street_walk', 'uav_corridor']
 
 
 def _commands() -> dict[str, list[str]]:
@@ -29,7 +29,7 @@ def _commands() -> dict[str, list[str]]:
 def test_examples_are_small_enough_to_ship() -> None:
     total = sum(p.stat().st_size for p in EXAMPLES.glob('*.bag'))
     assert sorted(p.stem for p in EXAMPLES.glob('*.bag')) == NAMES
-    assert total < 26e6
+    assert total < 36e6  # the three indoor ones under 25 MB, street_walk about 10 MB
 
 
 @pytest.mark.parametrize('name', NAMES)
