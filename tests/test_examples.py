@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bagread import image, read_bag
+from orbslam_child import needs_orbslam3
 
 from thermbench.cli.main import main
 
@@ -58,3 +59,25 @@ def test_readme_command_regenerates_the_example(tmp_path: Path, name: str) -> No
         for (_, a), (_, b) in zip(shipped.messages[topic], fresh.messages[topic], strict=True):
             # Equal but for the last bit of a float on another CPU's SIMD path.
             assert np.mean(image(a) != image(b)) < 1e-3
+
+
+@pytest.mark.slow
+@needs_orbslam3
+def test_the_outdoor_example_converts_and_tracks(tmp_path: Path) -> None:
+    import json
+
+    import cv2
+
+    pipeline = Path(__file__).parents[1] / 'pipelines' / 'ci_street_walk.toml'
+    argv = ['run', str(pipeline), '--out', str(tmp_path), '--set', 'slam.runs=1']
+    assert main([*argv, '--set', 'convert.end_s=4']) == 0
+    out = tmp_path / 'ci_street_walk'
+    metrics = json.loads((out / 'report.json').read_text())['metrics']
+    assert metrics['runs_failed'] == 0
+    assert metrics['ok_fraction_median'] > 0.8
+    # Registered into the thermal camera, the depth still has the sky and the far street
+    # empty and the near street measured.
+    pngs = sorted((out / 'sequence' / 'depth').glob('*.png'))
+    depth = np.stack([cv2.imread(str(p), cv2.IMREAD_UNCHANGED) for p in pngs[::10]])
+    assert 0.2 < (depth > 0).mean() < 0.9
+    assert depth.max() / 5000 < 12.0
