@@ -73,7 +73,8 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
 
     Surface temperature is the material's mean, a vertical gradient, a large blotchy and a
     fine surface-anchored pattern and the joints; low-emissivity surfaces mostly reflect
-    ``scene.reflected_c`` (aluminium foil reads cold). Misses see the reflected temperature.
+    ``scene.reflected_c`` (aluminium foil reads cold). Misses see the sky (``scene.sky_c``),
+    or the reflected temperature where the scene has no sky.
     """
     mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
@@ -87,7 +88,8 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
     coarse *= np.float32(2.0)
     fine += coarse
     fine *= mats.field('temperature_texture_k', 0.0)
-    temp = mats.field('temperature_c', scene.reflected_c)
+    sky = scene.reflected_c if scene.sky_c is None else scene.sky_c
+    temp = mats.field('temperature_c', sky)
     temp += fine
     height = np.subtract(hits.point[..., 2], np.float32(1.2), out=coarse)
     height *= mats.field('temperature_gradient_k_per_m', 0.0)
@@ -128,7 +130,7 @@ def _seam_profile(x: F32, spacing: F32, width: np.float32) -> F32:
 
 
 def albedo_rgb(scene: Scene, hits: Hits) -> F32:
-    """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]."""
+    """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]; misses: ``scene.sky_rgb``."""
     mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
     seed = mats.texture_seed(2)
@@ -137,11 +139,11 @@ def albedo_rgb(scene: Scene, hits: Hits) -> F32:
     # base * (1 + tex * pattern) + seam * seam_albedo, as float32.
     pattern *= mats.field('albedo_texture', 0.0)
     np.add(1, pattern, out=pattern)
-    pattern *= mats.field('albedo', 0.0)
+    pattern *= mats.field('albedo', 1.0)  # a miss: times the sky's colour
     seam = _seam_field(mats, u, v)
     seam *= mats.field('seam_albedo', 0.0)
     pattern += seam
-    tints = np.array([m.tint for m in scene.materials] + [(0.0, 0.0, 0.0)], dtype=np.float32)
+    tints = np.array([m.tint for m in scene.materials] + [scene.sky_rgb], dtype=np.float32)
     out: F32 = np.multiply(pattern[..., None], mats.take(tints))
     return np.clip(out, 0.0, 1.0, out=out)
 
