@@ -220,3 +220,62 @@ def test_stamp_scale_reads_nanosecond_files(tmp_path: Path) -> None:
     r = ate(groundtruth=gt, estimate=path, stamp_scale=1e-9)
     assert r.coverage.matched == len(gt)
     assert r.translation.rmse < 1e-6
+
+
+# --- evo's association and alignment, vectorised: the same bits ------------------------
+
+
+@pytest.mark.parametrize('seed', range(20))
+def test_association_gives_evos_pairs_on_any_stamps(seed: int) -> None:
+    from thermbench.evaluation.trajectory import _matching_indices
+
+    rng = np.random.default_rng(seed)
+    base = float(rng.choice([0.0, 5.0, 1.7e9]))
+    s1 = base + np.cumsum(rng.uniform(0, 0.05, int(rng.integers(1, 800))))
+    s2 = np.sort(base + rng.uniform(-1, len(s1) * 0.03, int(rng.integers(1, 800))))
+    if seed % 3 == 0:
+        s2 = np.round(s2, 2)  # stamps repeated, ties between neighbours
+    for max_dt, offset in ((0.01, 0.0), (0.002, 0.003), (0.05, -0.01)):
+        ids_1, ids_2 = sync.matching_time_indices(s1, s2, max_dt, offset)
+        mine = _matching_indices(s1, s2, max_dt, offset)
+        assert (mine[0].tolist(), mine[1].tolist()) == (ids_1, ids_2)
+
+
+@pytest.mark.parametrize('with_scale', [False, True])
+def test_umeyama_gives_evos_alignment_bit_for_bit(with_scale: bool) -> None:
+    from evo.core import geometry
+
+    from thermbench.evaluation.trajectory import umeyama
+
+    rng = np.random.default_rng(2)
+    for n in (3, 10, 5000):
+        x = rng.normal(size=(3, n)) * 50
+        y = 0.7 * Rotation.random(random_state=n).apply(x.T).T + rng.normal(size=(3, n))
+        ref = geometry.umeyama_alignment(x, y, with_scale)
+        mine = umeyama(x, y, with_scale=with_scale)
+        assert mine[0].tobytes() == ref[0].tobytes() and mine[1].tobytes() == ref[1].tobytes()
+        assert mine[2] == ref[2]
+    with pytest.raises(InputError, match='Degenerate covariance rank'):
+        umeyama(np.zeros((3, 5)), y[:, :5], with_scale=with_scale)
+
+
+def test_rotations_give_scipys_bits() -> None:
+    from thermbench.evaluation import rotations as q
+    from thermbench.evaluation.trajectory import umeyama
+
+    rng = np.random.default_rng(5)
+    a, b, v = rng.normal(size=(2000, 4)), rng.normal(size=(2000, 4)), rng.normal(size=(2000, 3))
+    ra, rb = Rotation.from_quat(a), Rotation.from_quat(b)
+    qa, qb = q.normalised(a), q.normalised(b)
+    pairs = [
+        ((ra * rb).as_quat(), q.compose(qa, qb)),
+        ((ra.inv() * rb).magnitude(), q.angle(q.compose(q.inverse(qa), qb))),
+        (ra.inv().apply(v), q.apply(q.inverse(qa), v)),
+        (ra.as_matrix(), q.as_matrix(qa)),
+    ]
+    x = rng.normal(size=(3, 50))
+    aligned = umeyama(x, x[::-1], with_scale=False)[0]  # an SVD's, off unit by rounding
+    for m in [*Rotation.random(20, random_state=1).as_matrix(), aligned]:
+        pairs.append((Rotation.from_matrix(m).as_quat(), q.from_matrix(m)))
+    for ref, mine in pairs:
+        assert np.asarray(mine).tobytes() == np.asarray(ref).tobytes()

@@ -382,3 +382,58 @@ def test_every_png_kind_decodes_to_its_array_in_opencv_and_pillow(tmp_path: Path
         if want.ndim == 3:
             pil = pil[..., ::-1]  # Pillow reads RGB, OpenCV wrote BGR
         np.testing.assert_array_equal(pil.astype(want.dtype), want, err_msg=name)
+
+
+# --- the plain-file fast path reads what the line reader reads -------------------------
+
+_PLAIN = '1700000000.000000000 0.5 -1.25e-3 +3 0 0 0 1\n1700000000.033 1. -.5 2E2 0 0 1 0\n'
+_NOT_PLAIN = {
+    'tab': _PLAIN.replace(' ', '\t', 1),
+    'two spaces': _PLAIN.replace(' ', '  ', 1),
+    'space at an end': _PLAIN.replace('\n', ' \n', 1),
+    'blank line': _PLAIN.replace('\n', '\n\n', 1),
+    'crlf': _PLAIN.replace('\n', '\r\n'),
+    'comma': _PLAIN.replace(' ', ',', 1),
+    'comment after data': _PLAIN + '# end\n',
+    'nan': _PLAIN.replace('0.5', 'nan'),
+    'a field that is no number': _PLAIN.replace('0.5', '1e'),
+    'seven fields': _PLAIN.replace(' 1\n', '\n', 1),
+    'not ascii': '# caf\u00e9\n' + _PLAIN,
+}
+
+
+def _line_reader_values(path: Path) -> np.ndarray:
+    table = tum.read_table(path)
+    return tum.table_values(path, table.rows, table.numbers)
+
+
+@pytest.mark.parametrize('head', ['', '# timestamp tx ty tz qx qy qz qw\n', '\ufeff#a\n# b \n'])
+@pytest.mark.parametrize('end', ['', '\n'])
+def test_a_plain_file_reads_at_once_to_the_line_readers_values(
+    tmp_path: Path, head: str, end: str
+) -> None:
+    rng = np.random.default_rng(7)
+    path = tmp_path / 'traj.txt'
+    np.savetxt(path, rng.normal(size=(50, 8)) * 10.0 ** rng.integers(-9, 10, (50, 8)), fmt='%.17g')
+    body = path.read_text().rstrip('\n')
+    for text in (_PLAIN.rstrip('\n'), body):
+        path.write_text(head + text + end, encoding='utf-8')
+        plain = tum.read_plain(path)
+        table = tum.read_table(path)
+        assert plain is not None
+        assert plain.values.tobytes() == _line_reader_values(path).tobytes()  # the same bits
+        assert (plain.numbers, plain.comment) == (table.numbers, table.comment)
+
+
+@pytest.mark.parametrize('case', sorted(_NOT_PLAIN))
+def test_a_file_that_is_not_plain_is_left_to_the_line_reader(tmp_path: Path, case: str) -> None:
+    from thermbench.errors import TrajectoryError
+    from thermbench.evaluation.formats import read_tum
+
+    path = tmp_path / 'traj.txt'
+    path.write_text(_NOT_PLAIN[case], encoding='utf-8')
+    assert tum.read_plain(path) is None
+    try:
+        read_tum(path)  # what the line reader makes of it, message and all
+    except TrajectoryError as err:
+        assert str(err).startswith(f'{path}:'), err

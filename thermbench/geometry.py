@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
-from scipy.spatial.transform import Rotation
 
 from thermbench.errors import InputError
 
@@ -75,6 +74,8 @@ class Intrinsics:
 
 def pose_matrix(translation: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> FloatArray:
     """A 4x4 transform from a translation and a ``(qx, qy, qz, qw)`` quaternion."""
+    from scipy.spatial.transform import Rotation  # scipy.spatial: 0.25 s to import
+
     t = np.eye(4)
     t[:3, :3] = Rotation.from_quat(np.asarray(quat_xyzw, dtype=np.float64)).as_matrix()
     t[:3, 3] = np.asarray(translation, dtype=np.float64)
@@ -83,6 +84,8 @@ def pose_matrix(translation: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> FloatAr
 
 def matrix_to_pose(t: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Translation and ``(qx, qy, qz, qw)`` quaternion (``qw >= 0``) of a 4x4 transform."""
+    from scipy.spatial.transform import Rotation  # scipy.spatial: 0.25 s to import
+
     q = Rotation.from_matrix(t[:3, :3]).as_quat()
     if q[3] < 0:
         q = -q

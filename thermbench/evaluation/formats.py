@@ -28,16 +28,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from evo.core.trajectory import PoseTrajectory3D
-from scipy.spatial.transform import Rotation, Slerp
 
 from thermbench.errors import TrajectoryError
 from thermbench.evaluation.choices import TrajectoryFormat
-from thermbench.io.tum import read_table, table_values, tum_values
+from thermbench.io.tum import finite_values, read_plain, read_table, table_values, tum_values
 from thermbench.slam.runs import CAMERA_TRAJECTORY
 
 if TYPE_CHECKING:
     import numpy.typing as npt
+    from evo.core.trajectory import PoseTrajectory3D
 
     Array = npt.NDArray[np.float64]
 
@@ -85,6 +84,8 @@ class Trajectory:
 
     def to_evo(self, *, stamp_offset_s: float = 0.0) -> PoseTrajectory3D:
         """The trajectory as evo's ``PoseTrajectory3D`` (quaternions in evo's wxyz order)."""
+        from evo.core.trajectory import PoseTrajectory3D  # evo costs 0.1 s to import
+
         return PoseTrajectory3D(
             positions_xyz=self.xyz,
             orientations_quat_wxyz=self.quat_xyzw[:, [3, 0, 1, 2]],
@@ -94,12 +95,22 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class _Table:
-    """The numbers of a text file: rows of fields, their line numbers, the header's names."""
+    """The numbers of a text file: rows of fields, their line numbers, the header's names.
+
+    A plain file (``thermbench.io.tum.read_plain``) comes as ``values`` at once, with
+    ``rows`` empty: every line has ``width`` numbers.
+    """
 
     rows: list[list[str]]
     numbers: list[int]
     header: list[str] | None
     commas: bool
+    values: Array | None = None
+
+    @property
+    def width(self) -> int:
+        """The number of fields of the first line."""
+        return self.values.shape[1] if self.values is not None else len(self.rows[0])
 
 
 # --- the common part: checks, units, order ---------------------------------------------
@@ -195,6 +206,19 @@ def _default_name(path: Path) -> str:
 
 
 def _read_table(path: Path) -> _Table:
+    if (plain := read_plain(path)) is not None:
+        header = None if plain.comment is None else _header_names(plain.comment)
+        return _Table([], plain.numbers, header, commas=False, values=plain.values)
+    return _read_lines(path)
+
+
+def _lines(path: Path) -> tuple[list[list[str]], list[int]]:
+    """The rows and line numbers of a file ``_read_table`` read as plain values."""
+    table = _read_lines(path)
+    return table.rows, table.numbers
+
+
+def _read_lines(path: Path) -> _Table:
     text = read_table(path, error=TrajectoryError, what=' the trajectory')
     if not text.rows:
         msg = f'{path}: no poses (an empty trajectory: did tracking never start?)'
@@ -232,6 +256,11 @@ def _header_names(comment: str) -> list[str]:
 
 
 def _numbers(path: Path, table: _Table, columns: int | None) -> Array:
+    if table.values is not None:
+        if columns is not None and table.width != columns:
+            msg = f'{path}:{table.numbers[0]}: expected {columns} columns, got {table.width}'
+            raise TrajectoryError(msg)
+        return table.values
     if columns is not None:
         for fields, number in zip(table.rows, table.numbers, strict=True):
             if len(fields) != columns:
@@ -326,7 +355,12 @@ def _tum(
     path: Path, table: _Table, *, stamp_scale: float | None, name: str | None, flag: str
 ) -> Trajectory:
     twelve = '; 12 numbers without a stamp are KITTI poses: pass --format kitti'
-    values = tum_values(path, table.rows, table.numbers, twelve=twelve)
+    if table.values is None:
+        values = tum_values(path, table.rows, table.numbers, twelve=twelve)
+    elif table.width == 8:
+        values = finite_values(path, table.values, table.numbers)
+    else:  # the line reader's rows say what is wrong with the line
+        values = tum_values(path, *_lines(path), twelve=twelve)
     return _finish(
         path,
         values[:, 0],
@@ -410,6 +444,8 @@ def _kitti(
     u, _, vt = np.linalg.svd(rot)
     d = np.sign(np.linalg.det(u @ vt))
     u[:, :, 2] *= d[:, None]
+    from scipy.spatial.transform import Rotation  # 0.25 s: only where needed
+
     quat = Rotation.from_matrix(u @ vt).as_quat()
     label = _default_name(path) if name is None else name
     if times is None:
@@ -452,6 +488,9 @@ def read_times(path: Path) -> Array:
 
     """
     table = _read_table(Path(path))
+    if table.values is not None and table.width != 1:
+        msg = f'{path}:{table.numbers[0]}: expected one stamp per line'
+        raise TrajectoryError(msg)
     if any(len(r) != 1 for r in table.rows):
         bad = next(i for i, r in enumerate(table.rows) if len(r) != 1)
         msg = f'{path}:{table.numbers[bad]}: expected one stamp per line'
@@ -517,7 +556,7 @@ def _detect(
     """The layout of a file read with ``auto``: by its header, else TUM, else refused."""
     if columns is not None:
         return 'euroc'  # read by the header's names, whatever their order
-    ncols = len(table.rows[0])
+    ncols = table.width
     if ncols == 12:
         msg = (
             f'{path}: 12 numbers per line and no stamps: KITTI poses? pass {format_flag} kitti '
@@ -744,6 +783,8 @@ def _tf_trajectory(
                 grid,
             )
         total = total @ (mats if sign > 0 else np.linalg.inv(mats))
+    from scipy.spatial.transform import Rotation  # 0.25 s: only where needed
+
     rot = Rotation.from_matrix(total[:, :3, :3])
     return _finish(
         where,
@@ -788,6 +829,8 @@ def _tf_path(links: dict[str, _Link], parent: str, child: str, where: str) -> li
 
 def _matrix(xyz: Array, quat_xyzw: Array) -> Array:
     out = np.tile(np.eye(4), (len(xyz), 1, 1))
+    from scipy.spatial.transform import Rotation  # 0.25 s: only where needed
+
     out[:, :3, :3] = Rotation.from_quat(quat_xyzw).as_matrix()
     out[:, :3, 3] = xyz
     return out
@@ -805,6 +848,8 @@ def _interpolate(
     t = stamps_ns.astype(np.float64)
     at = at_ns.astype(np.float64)
     out = np.tile(np.eye(4), (len(at), 1, 1))
+    from scipy.spatial.transform import Rotation, Slerp  # 0.25 s: only here
+
     out[:, :3, :3] = Slerp(t, Rotation.from_quat(quat))(at).as_matrix()
     out[:, :3, 3] = np.stack([np.interp(at, t, xyz[:, k]) for k in range(3)], axis=1)
     return out

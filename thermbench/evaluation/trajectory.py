@@ -40,10 +40,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from evo.core import geometry, sync
-from scipy.spatial.transform import Rotation
 
 from thermbench.errors import InputError
+from thermbench.evaluation import rotations
 from thermbench.evaluation.choices import (
     ALIGNMENTS,
     MAX_DT_S,
@@ -477,10 +476,64 @@ def _associate(
     """Matched (ground truth, estimate) indices, exactly as evo's associate_trajectories."""
     # evo starts from the shorter trajectory so that none of its poses is lost.
     if len(est) > len(gt):
-        ids_gt, ids_est = sync.matching_time_indices(gt.stamps_s, est.stamps_s, max_dt, t_offset)
+        ids_gt, ids_est = _matching_indices(gt.stamps_s, est.stamps_s, max_dt, t_offset)
     else:
-        ids_est, ids_gt = sync.matching_time_indices(est.stamps_s, gt.stamps_s, max_dt, -t_offset)
-    return np.asarray(ids_gt, dtype=np.intp), np.asarray(ids_est, dtype=np.intp)
+        ids_est, ids_gt = _matching_indices(est.stamps_s, gt.stamps_s, max_dt, -t_offset)
+    return ids_gt, ids_est
+
+
+def _matching_indices(
+    stamps_1: Array, stamps_2: Array, max_dt: float, offset_2: float
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """For each of ``stamps_1``, the nearest of ``stamps_2 + offset_2`` within ``max_dt``.
+
+    The pairs of evo's ``sync.matching_time_indices`` on sorted stamps (``_finish`` sorts
+    them), with its arithmetic and tie rule, for all stamps at once: evo's loop over the
+    stamps takes most of a second on 100k poses. ``stamps_2`` must be sorted.
+    """
+    s2 = stamps_2 + offset_2
+    after = np.searchsorted(s2, stamps_1, side='right').clip(max=len(s2) - 1)
+    diff_ub = s2[after] - stamps_1
+    diff_lb = np.where(after > 0, stamps_1 - s2[after - 1], np.inf)
+    inside = (stamps_1 >= s2[0] - max_dt) & (stamps_1 <= s2[-1] + max_dt)
+    take_ub = inside & (diff_ub <= max_dt) & (diff_ub < diff_lb)
+    take_lb = inside & ~take_ub & (diff_lb <= max_dt) & (diff_lb <= diff_ub)
+    ids_1 = np.flatnonzero(take_ub | take_lb)
+    ids_2 = np.where(take_ub, after, after - 1)[ids_1]
+    return ids_1.astype(np.intp), ids_2.astype(np.intp)
+
+
+def umeyama(x: Array, y: Array, *, with_scale: bool) -> tuple[Array, Array, float]:
+    """The similarity (rotation, translation, scale) taking points ``x`` onto ``y``.
+
+    Umeyama's least-squares solution (IEEE PAMI 1991) for (3, N) point columns, with
+    evo's arithmetic step for step: the same bits as ``evo.core.geometry
+    .umeyama_alignment``, whose loop over the points takes half a second on 100k poses.
+    The covariance is summed point after point as evo sums it (``cumsum`` adds in that
+    order; numpy's ``sum`` would add pairwise and round differently).
+
+    Raises:
+        InputError: The covariance has rank below 2: no rotation is defined.
+
+    """
+    m, n = x.shape
+    mean_x, mean_y = x.mean(axis=1), y.mean(axis=1)
+    sigma_x = 1.0 / n * (np.linalg.norm(x - mean_x[:, np.newaxis]) ** 2)
+    dy, dx = y - mean_y[:, np.newaxis], x - mean_x[:, np.newaxis]
+    products = dy[:, np.newaxis, :] * dx[np.newaxis, :, :]  # (m, m, n)
+    outer_sum = np.cumsum(products, axis=2)[:, :, -1] if n else np.zeros((m, m))
+    cov_xy = np.multiply(1.0 / n, outer_sum)
+    u, d, v = np.linalg.svd(cov_xy)
+    if np.count_nonzero(d > np.finfo(d.dtype).eps) < m - 1:
+        msg = 'Degenerate covariance rank, Umeyama alignment is not possible'
+        raise InputError(msg)
+    s = np.eye(m)
+    if np.linalg.det(u) * np.linalg.det(v) < 0.0:
+        s[m - 1, m - 1] = -1  # a reflection: take the nearest rotation instead
+    r = u.dot(s).dot(v)
+    c = 1 / sigma_x * np.trace(np.diag(d).dot(s)) if with_scale else 1.0
+    t = mean_y - np.multiply(c, r.dot(mean_x))
+    return r, t, float(c)
 
 
 def _check_indexed(gt: Trajectory, est: Trajectory, where: str) -> None:
@@ -526,12 +579,12 @@ def _rpe_pairs(xyz: Array, stamps_s: Array, delta: float, unit: DeltaUnit) -> np
 
 
 def _rpe(
-    gt_xyz: Array, gt_rot: Rotation, est_xyz: Array, est_rot: Rotation, pairs: npt.NDArray[np.intp]
+    gt_xyz: Array, gt_rot: Array, est_xyz: Array, est_rot: Array, pairs: npt.NDArray[np.intp]
 ) -> Stats:
     # evo: E = inv(inv(Q_i) Q_j) inv(P_i) P_j; |t(E)| = |R_Pi^T (p_j - p_i) - R_Qi^T (q_j - q_i)|.
     i, j = pairs[:, 0], pairs[:, 1]
-    rel_est = est_rot[i].inv().apply(est_xyz[j] - est_xyz[i])
-    rel_gt = gt_rot[i].inv().apply(gt_xyz[j] - gt_xyz[i])
+    rel_est = rotations.apply(rotations.inverse(est_rot[i]), est_xyz[j] - est_xyz[i])
+    rel_gt = rotations.apply(rotations.inverse(gt_rot[i]), gt_xyz[j] - gt_xyz[i])
     return _stats(np.linalg.norm(rel_est - rel_gt, axis=1))
 
 
@@ -781,8 +834,9 @@ class _Measure:
             msg = f'{where}: --n-align {n_align} but only {matched} poses matched'
             raise InputError(msg)
         n = matched if n_align is None else n_align
-        gt_xyz, gt_rot = gt.xyz[gt_ids], Rotation.from_quat(gt.quat_xyzw[gt_ids])
-        est_xyz, est_rot = est.xyz[est_ids], Rotation.from_quat(est.quat_xyzw[est_ids])
+        # Rotations as (M, 4) unit quaternions (``rotations``: scipy's arithmetic).
+        gt_xyz, gt_rot = gt.xyz[gt_ids], rotations.normalised(gt.quat_xyzw[gt_ids])
+        est_xyz, est_rot = est.xyz[est_ids], rotations.normalised(est.quat_xyzw[est_ids])
         _check_alignable(est_xyz, align, n, where)
 
         # The similarity evo's PosePath3D.align / align_origin would apply, applied to
@@ -791,25 +845,26 @@ class _Measure:
         rotation, translation, scale = np.eye(3), np.zeros(3), 1.0
         if align in ('se3', 'sim3'):
             try:
-                rotation, translation, scale = geometry.umeyama_alignment(
-                    est_xyz[:n].T, gt_xyz[:n].T, align == 'sim3'
+                rotation, translation, scale = umeyama(
+                    est_xyz[:n].T, gt_xyz[:n].T, with_scale=align == 'sim3'
                 )
-            except geometry.GeometryException as err:
+            except InputError as err:
                 msg = f'{where}: {align} alignment failed ({err}); the estimate may be degenerate'
                 raise InputError(msg) from None
         elif align == 'origin':
-            to_origin = gt_rot[0] * est_rot[0].inv()
-            rotation = to_origin.as_matrix()
+            to_origin = rotations.compose(gt_rot[0], rotations.inverse(est_rot[0]))
+            rotation = rotations.as_matrix(to_origin)
             translation = gt_xyz[0] - rotation @ est_xyz[0]
         rotation = np.asarray(rotation, dtype=np.float64)
         translation = np.asarray(translation, dtype=np.float64).reshape(3)
         aligned_xyz = (float(scale) * est_xyz) @ rotation.T + translation
-        aligned_rot = Rotation.from_matrix(rotation) * est_rot
+        aligned_rot = rotations.compose(rotations.from_matrix(rotation), est_rot)
 
         diff = aligned_xyz - gt_xyz  # evo APE translation_part's E
         e = np.linalg.norm(diff, axis=1)
         # evo APE rotation_angle_deg: the angle of inv(Q) @ P.
-        rot_err = np.degrees((gt_rot.inv() * aligned_rot).magnitude())
+        error_rot = rotations.compose(rotations.inverse(gt_rot), aligned_rot)
+        rot_err = np.degrees(rotations.angle(error_rot))
         rpe_pairs = _rpe_pairs(aligned_xyz, gt.stamps_s[gt_ids], self.delta, self.delta_unit)
         rpe = _rpe(gt_xyz, gt_rot, aligned_xyz, aligned_rot, rpe_pairs) if len(rpe_pairs) else None
         return AteResult(

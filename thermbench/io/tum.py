@@ -754,12 +754,83 @@ def tum_values(
             if len(fields) == 12:
                 msg += twelve
             raise TrajectoryError(msg)
-    values = table_values(path, rows, numbers).reshape(-1, 8)
+    return finite_values(path, table_values(path, rows, numbers).reshape(-1, 8), numbers)
+
+
+def finite_values(path: Path | str, values: FloatArray, numbers: list[int]) -> FloatArray:
+    """``values`` (one row per line of ``numbers``) if every one is finite.
+
+    Raises:
+        TrajectoryError: A NaN or infinite value; names file and line.
+
+    """
     finite = np.isfinite(values).all(axis=1)
     if not finite.all():
         msg = f'{path}:{numbers[int(np.argmin(finite))]}: NaN or infinite value'
         raise TrajectoryError(msg)
     return values
+
+
+@dataclass(frozen=True)
+class PlainTable:
+    """A text file of plain lines of numbers, read at once (``read_plain``).
+
+    Attributes:
+        values: float64 (N, columns), one row per data line.
+        numbers: The data lines' 1-based line numbers.
+        comment: As ``TextTable.comment``.
+
+    """
+
+    values: FloatArray
+    numbers: list[int]
+    comment: str | None
+
+
+_NUMBER_BYTES = b'0123456789.-+eE'
+_BOM = b'\xef\xbb\xbf'
+
+
+def read_plain(path: Path) -> PlainTable | None:
+    """The numbers of a plain file at once, or None: a fast path to ``read_table``.
+
+    Plain: ASCII; ``#`` lines only before the first data line; then lines of as many
+    fields as the first of them, of digits, signs, points and exponents separated by single spaces,
+    ending in ``\\n``, none blank (what ORB-SLAM3, ``np.savetxt`` and thermbench write).
+    Such a file gives the values ``read_table`` and ``table_values`` give, from one split
+    and one conversion instead of a split per line (0.2 s less per 100k lines). Any
+    other file, or one that cannot be read, gives None: read it with ``read_table``,
+    which gives the same values or the message that names the line.
+    """
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return None
+    start = len(_BOM) if data.startswith(_BOM) else 0
+    comment: str | None = None
+    first = 1
+    while data.startswith(b'#', start):
+        end = data.find(b'\n', start)
+        line = data[start:end]
+        if end < 0 or not line.isascii() or any(c < 32 for c in line):
+            return None  # splitlines would break such a line where a split on \n does not
+        comment = line.decode('ascii').strip().lstrip('#').strip()
+        start, first = end + 1, first + 1
+    body = data[start:-1] if data.endswith(b'\n') else data[start:]
+    lines = body.count(b'\n') + 1
+    columns = body[: body.find(b'\n')].count(b' ') + 1 if lines > 1 else body.count(b' ') + 1
+    between = b' ' * (columns - 1)
+    if not body or body.translate(None, _NUMBER_BYTES) != (between + b'\n') * (lines - 1) + between:
+        return None
+    fields = body.split()
+    if len(fields) != lines * columns:
+        return None  # two spaces in a row, or one at a line's end: an empty field
+    try:
+        # numpy parses bytes as it parses str (correctly rounded), twice as fast
+        values = np.array(fields, dtype=np.float64)
+    except ValueError:
+        return None  # e.g. '1e': read_table's path names the line
+    return PlainTable(values.reshape(lines, columns), list(range(first, first + lines)), comment)
 
 
 def read_trajectory(path: Path) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
