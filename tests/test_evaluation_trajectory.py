@@ -262,6 +262,7 @@ def test_umeyama_gives_evos_alignment_bit_for_bit(with_scale: bool) -> None:
 def test_rotations_give_scipys_bits() -> None:
     from thermbench.evaluation import rotations as q
     from thermbench.evaluation.trajectory import umeyama
+    from thermbench.geometry import quat_matrix
 
     rng = np.random.default_rng(5)
     a, b, v = rng.normal(size=(2000, 4)), rng.normal(size=(2000, 4)), rng.normal(size=(2000, 3))
@@ -272,6 +273,7 @@ def test_rotations_give_scipys_bits() -> None:
         ((ra.inv() * rb).magnitude(), q.angle(q.compose(q.inverse(qa), qb))),
         (ra.inv().apply(v), q.apply(q.inverse(qa), v)),
         (ra.as_matrix(), q.as_matrix(qa)),
+        (ra.as_matrix(), quat_matrix(a)),  # io.tum's poses: normalised, then the matrix
     ]
     x = rng.normal(size=(3, 50))
     aligned = umeyama(x, x[::-1], with_scale=False)[0]  # an SVD's, off unit by rounding

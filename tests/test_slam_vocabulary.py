@@ -145,3 +145,19 @@ def test_a_big_vocabulary_is_checked_on_a_sample(
     bad.write_text('\n'.join(lines))
     with pytest.raises(InputError, match=r'bad\.txt:8'):
         voc.check_vocabulary(bad)
+
+
+def test_the_shipped_vocabulary_is_sound_and_only_it_skips_the_parse(tmp_path: Path) -> None:
+    import hashlib
+
+    from thermbench.slam import vocabulary as voc
+
+    shipped = voc.default_vocabulary()
+    voc.read_vocabulary(shipped)  # what check_vocabulary no longer parses each session
+    assert hashlib.sha256(shipped.read_bytes()).hexdigest() == voc.SHIPPED_SHA256
+    lines = shipped.read_text().split('\n')
+    lines[7] = '0 1 12 34'  # one line off: another digest, parsed, refused
+    changed = tmp_path / 'changed.txt'
+    changed.write_text('\n'.join(lines))
+    with pytest.raises(InputError, match=r'changed\.txt:8'):
+        voc.check_vocabulary(changed)

@@ -72,12 +72,32 @@ class Intrinsics:
         )
 
 
+def quat_matrix(quat_xyzw: npt.ArrayLike, *, normalise: bool = True) -> FloatArray:
+    """(..., 3, 3) rotation matrices of ``(qx, qy, qz, qw)`` quaternions.
+
+    scipy's ``Rotation.from_quat(q).as_matrix()`` in its order of operations (the same
+    bits), without importing ``scipy.spatial`` (0.25 s) into every process that reads a
+    pose. ``normalise=False`` for quaternions already of unit length (scipy's
+    ``as_matrix`` alone): normalising again would change their last bits.
+    """
+    q = np.asarray(quat_xyzw, dtype=np.float64)
+    if normalise:
+        q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz, ww = x * x, y * y, z * z, w * w
+    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
+    rows = [
+        [xx - yy - zz + ww, 2 * (xy - zw), 2 * (xz + yw)],
+        [2 * (xy + zw), -xx + yy - zz + ww, 2 * (yz - xw)],
+        [2 * (xz - yw), 2 * (yz + xw), -xx - yy + zz + ww],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
 def pose_matrix(translation: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> FloatArray:
     """A 4x4 transform from a translation and a ``(qx, qy, qz, qw)`` quaternion."""
-    from scipy.spatial.transform import Rotation  # scipy.spatial: 0.25 s to import
-
     t = np.eye(4)
-    t[:3, :3] = Rotation.from_quat(np.asarray(quat_xyzw, dtype=np.float64)).as_matrix()
+    t[:3, :3] = quat_matrix(quat_xyzw)
     t[:3, 3] = np.asarray(translation, dtype=np.float64)
     return t
 

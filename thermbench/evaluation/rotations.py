@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from thermbench.geometry import quat_matrix
+
 if TYPE_CHECKING:
     import numpy.typing as npt
 
@@ -58,16 +60,7 @@ def angle(q: Array) -> Array:
 
 def as_matrix(q: Array) -> Array:
     """(..., 3, 3) rotation matrices of unit quaternions."""
-    q = np.asarray(q, dtype=np.float64)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz, ww = x * x, y * y, z * z, w * w
-    xy, zw, xz, yw, yz, xw = x * y, z * w, x * z, y * w, y * z, x * w
-    rows = [
-        [xx - yy - zz + ww, 2 * (xy - zw), 2 * (xz + yw)],
-        [2 * (xy + zw), -xx + yy - zz + ww, 2 * (yz - xw)],
-        [2 * (xz - yw), 2 * (yz + xw), -xx - yy + zz + ww],
-    ]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    return quat_matrix(q, normalise=False)
 
 
 def apply(q: Array, vectors: Array) -> Array:

@@ -34,6 +34,7 @@ training (convert them first, ``thermbench convert``), and a ``thermbench vocab`
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from collections import deque
@@ -404,6 +405,10 @@ def _parse_vocabulary(text: str, path: Path) -> Vocabulary:
 #: Vocabularies larger than this (the official ORBvoc.txt is 139 MB) are checked on a
 #: sample before a run: a full parse in Python would take longer than the run.
 FULL_CHECK_BYTES = 16 * 1024 * 1024
+#: SHA-256 of the shipped vocabulary (``default_vocabulary``) as parsed and found sound
+#: by tests/test_slam_vocabulary.py: a file with this digest is not parsed again before
+#: every session (0.3 s of CPU each time); any other file, or a changed one, is.
+SHIPPED_SHA256 = '0a18207260c56ce4bf7c237d727aae76db41d11aeeaf589224a4fbc11a9e2462'
 
 
 def check_vocabulary(path: Path) -> None:
@@ -416,7 +421,8 @@ def check_vocabulary(path: Path) -> None:
     path = Path(path)
     _check_not_packed(path)
     if not path.is_file() or path.stat().st_size <= FULL_CHECK_BYTES:
-        read_vocabulary(path)
+        if not _is_shipped(path):
+            read_vocabulary(path)
         return
     with path.open('rb') as f:
         head = b''.join(f.readline() for _ in range(2001)).rstrip(b'\n')
@@ -431,6 +437,14 @@ def check_vocabulary(path: Path) -> None:
         # A sample cut inside the tree may hold no words yet; only malformed lines matter.
         if 'has no words' not in str(err):
             raise
+
+
+def _is_shipped(path: Path) -> bool:
+    """Whether ``path`` holds the shipped vocabulary, byte for byte (tested sound)."""
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest() == SHIPPED_SHA256
+    except OSError:
+        return False  # read_vocabulary says what is wrong
 
 
 #: The first bytes of a gzip, bzip2, xz and zip file.
