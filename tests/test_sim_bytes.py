@@ -29,6 +29,7 @@ DIGESTS = [
     ('dark_circle', None, 'cfa72a32858730d567a19da31bcefffbf308d6f00ba90f01f946c8605ad5b73e'),
     ('uav_corridor', None, '61c63a8605ce5d4f568c1d8dbfcc222930163ee34355c532f98fd1175bc8b244'),
     ('uav_corridor', LENS, '6ce686006bf553a356bf617c9f252acd54d25ca22aafc0b866dc3de18086ea98'),
+    ('street_walk', None, '6bbef57cf3da87db206942a04d8f3b18c595b166d447999fbc9c2235e997fbd2'),
 ]  # fmt: skip
 
 
