@@ -2,7 +2,8 @@
 
 The slow tests run a tiny sweep (the first 4 s of the simulated bright_line recording,
 aligned two ways: 2 cells sharing one convert, 2 repeats each) on a local cluster: once
-to record the baseline, once to pass against it and once against a tightened copy.
+to record the baseline, and once against a copy with one cell's value tightened (that
+cell fails on that metric, the other passes).
 """
 
 from __future__ import annotations
@@ -120,48 +121,36 @@ def test_update_baseline_records_every_cell_by_its_swept_values(
 
 
 @pytest.mark.slow
-def test_a_sweep_passes_against_its_own_baseline_measured_anew(
+def test_a_sweep_is_measured_anew_and_fails_only_the_tightened_cell(
     recorded: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sweep, baseline, out = recorded
-    junit, summary = tmp_path / 'junit.xml', tmp_path / 'summary.md'
-    records = sorted((out / 'tiny' / 'runs').glob('*/r0?/record.json'))
-    logs = [json.loads(r.read_text())['log'] for r in records]
-    code = _regress(sweep, baseline, out, '--junit', str(junit), '--summary', str(summary))
-    text = capsys.readouterr().out
-    assert code == 0, text
-    assert text.count('PASS') == 6  # 2 cells x (2 rules + runs_failed)
-    assert text.rstrip().endswith('passed')
-    suites = ET.fromstring(junit.read_text()).findall('testsuite')
-    assert sorted(s.get('name') for s in suites) == [SE3, SIM3]
-    assert all(s.get('failures') == '0' for s in suites)
-    assert 'thermbench regress: passed' in summary.read_text()
-    # Measured anew: each run's record now names the log of a session of its own.
-    assert len(records) == 4
-    again = [json.loads(r.read_text())['log'] for r in records]
-    assert all(a is not None and a != b for a, b in zip(again, logs, strict=True))
-
-
-@pytest.mark.slow
-def test_a_tightened_baseline_fails_naming_the_cell_and_the_metric(
-    recorded: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+    # One sweep shows both: the cell checked against its own recorded values passes, the
+    # cell whose baseline was tightened to a hundredth fails on that metric alone.
     sweep, baseline, out = recorded
     stored = json.loads(baseline.read_text())
     stored['pipelines'][SIM3]['metrics']['rmse_median'] /= 100
     tight = tmp_path / 'tight.json'
     tight.write_text(json.dumps(stored))
-    junit = tmp_path / 'junit.xml'
-    code = _regress(sweep, tight, out, '--junit', str(junit))
+    junit, summary = tmp_path / 'junit.xml', tmp_path / 'summary.md'
+    records = sorted((out / 'tiny' / 'runs').glob('*/r0?/record.json'))
+    logs = [json.loads(r.read_text())['log'] for r in records]
+    code = _regress(sweep, tight, out, '--junit', str(junit), '--summary', str(summary))
     text = capsys.readouterr().out
     assert code == 1, text
     failed = [line for line in text.splitlines() if line.startswith('FAIL')]
     assert len(failed) == 1 and SIM3 in failed[0] and 'rmse_median' in failed[0], text
+    assert text.count('PASS') == 5  # 2 cells x (2 rules + runs_failed), less the one failed
     assert text.rstrip().endswith('REGRESSED')
+    assert 'REGRESSED' in summary.read_text()
     root = ET.fromstring(junit.read_text())
+    assert sorted(s.get('name') for s in root.findall('testsuite')) == [SE3, SIM3]
     failures = [
         (c.get('classname'), c.get('name'))
         for c in root.iter('testcase')
         if c.find('failure') is not None
     ]
     assert failures == [(SIM3, 'rmse_median')]
+    # Measured anew: each run's record now names the log of a session of its own.
+    assert len(records) == 4
+    again = [json.loads(r.read_text())['log'] for r in records]
+    assert all(a is not None and a != b for a, b in zip(again, logs, strict=True))
