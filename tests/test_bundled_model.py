@@ -1,8 +1,10 @@
 """The bundled default model, thermal only as in the paper: its depth and its T-RefNet image.
 
-ORB-SLAM3 needs corners. FAST at ORB-SLAM3's lower threshold (7), every 10th frame of
-dark_circle: a median of 32 corners on the previous default's refined image (ORB-SLAM3
-never initialised on it), 954 on this one's, 516 on the classical ``temporal`` image.
+ORB-SLAM3 needs corners. On dark_circle converted with ``--depth model --refine model``
+(the defaults), every 10th frame of the refined image must carry a median of at least 300
+FAST corners at ORB-SLAM3's lower threshold (7) and spread over the grey scale (std above
+40 grey levels), and ORB-SLAM3 must track at least 80 % of the frames in each of two runs
+on the model's depth and image.
 """
 
 from __future__ import annotations

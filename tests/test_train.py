@@ -254,6 +254,54 @@ def test_training_seeds_must_not_be_the_test_seed(tmp_path: Path) -> None:
         make_training_sequences(tmp_path, scenarios=['bright_line'], seeds=[0])
 
 
+def test_held_out_seeds_are_refused_for_training_and_validation(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match='held out for evaluation'):
+        make_training_sequences(tmp_path, scenarios=['bright_line'], seeds=[100, 705])
+    assert not list(tmp_path.iterdir())  # refused before anything was rendered
+    for key in ('seeds', 'val_seeds'):
+        with pytest.raises(InputError, match=rf'\[data.simulate\] {key}: seeds \[719\]'):
+            config_from_dict({'data': {'simulate': {key: [719]}}})
+
+
+def test_hires_and_ffc_variants_are_cached_apart_and_resized_on_load(tmp_path: Path) -> None:
+    dirs = make_training_sequences(
+        tmp_path,
+        scenarios=['bright_line'],
+        seeds=[100, 101],
+        duration_s=1.5,
+        thermal_size=SIZE,
+        color_size=(64, 48),
+        hires_seeds=(101,),
+        ffc_intervals_s=(60.0, 0.5),
+    )
+    assert [d.name for d in dirs] == ['bright_line_s100_ffc60', 'bright_line_s101_2x_ffc0.5']
+    small, large = (load_sequence(d) for d in dirs)
+    assert small.size == SIZE
+    assert large.size == (2 * SIZE[0], 2 * SIZE[1])
+    assert load_sequence(dirs[1], size=SIZE).size == SIZE
+    assert len(large.segments) > len(small.segments)  # FFC freezes every 0.5 s
+
+
+def test_stripes_add_a_fixed_column_and_row_pattern_and_blur_softens() -> None:
+    rng = np.random.default_rng(0)
+    raw = np.tile(np.linspace(0, 1000, 64, dtype=np.float32), (3, 48, 1))
+    depth = np.ones_like(raw)
+    plain = Augment(gain=0, offset=0, gradient=0, noise=0, hflip=False)
+    out, _ = plain.apply(raw, depth, rng)
+    np.testing.assert_allclose(out, raw)
+    striped = Augment(gain=0, offset=0, gradient=0, noise=0, hflip=False, stripes=0.05)
+    diff = striped.apply(raw, depth, np.random.default_rng(1))[0] - raw
+    assert np.ptp(diff, axis=0).max() < 1e-3  # the same pattern in every frame of the clip
+    assert diff[0].mean(axis=0).std() > 1.0  # columns differ
+    assert diff[0].mean(axis=1).std() > 1.0  # rows differ
+    step = np.zeros((1, 48, 64), np.float32)
+    step[..., 32:] = 1000.0
+    blurred, _ = Augment(gain=0, offset=0, gradient=0, noise=0, hflip=False, blur=3.0).apply(
+        step, step[:1], np.random.default_rng(2)
+    )
+    assert 0 < blurred[0, 24, 31] < 1000.0
+
+
 def test_sequence_clips_are_normalised_and_holes_stay_zero(tiny_sequence: Path) -> None:
     seq = load_sequence(tiny_sequence)
     assert seq.size == SIZE

@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 from thermbench.errors import InputError
 from thermbench.io.paths import check_output_apart
-from thermbench.train.data import Augment
+from thermbench.train.data import Augment, check_seeds
 
 Encoder = Literal['efficientnet_b0', 'mobilenet', 'resnet8']
 Recurrent = Literal['convgru', 'reservoir', 'none']
@@ -130,9 +130,13 @@ class SimulateConfig:
     Attributes:
         dir: Where the converted sequences are cached.
         scenarios: Scenarios to render.
-        seeds: Seeds (100 and up; 0 is the test data).
+        seeds: Seeds (100 and up; 0 is the test data, ``HELDOUT_SEEDS`` are refused).
         val_seeds: Seeds rendered for validation only.
         duration_s: Length of each sequence.
+        hires_seeds: Seeds rendered at twice the model's size and area-resized to it when
+            loaded (as the ONNX runner resizes larger frames).
+        ffc_intervals_s: Seconds between flat-field corrections; seed ``s`` takes entry
+            ``s % len`` (empty: the simulator's default).
 
     """
 
@@ -141,6 +145,8 @@ class SimulateConfig:
     seeds: tuple[int, ...] = (100, 101, 102, 103, 104, 105)
     val_seeds: tuple[int, ...] = (107,)
     duration_s: float = 10.0
+    hires_seeds: tuple[int, ...] = ()
+    ffc_intervals_s: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -280,6 +286,9 @@ def config_from_dict(data: dict[str, Any], *, base: Path = Path()) -> TrainConfi
         simulate=None if sim is None else _build(SimulateConfig, sim, 'data.simulate'),
         augment=None if aug is False else _build(Augment, aug, 'data.augment'),
     )
+    if data_cfg.simulate is not None:
+        check_seeds(list(data_cfg.simulate.seeds), '[data.simulate] seeds')
+        check_seeds(list(data_cfg.simulate.val_seeds), '[data.simulate] val_seeds')
     return TrainConfig(
         model=model,
         data=data_cfg,

@@ -33,6 +33,30 @@ if TYPE_CHECKING:
 
 # The recorded test sequences are simulated with seed 0; training seeds start here.
 FIRST_TRAIN_SEED = 100
+# Seeds kept for the held-out evaluation (benchmarks/heldout.py, the model card): never
+# trained or validated on.
+HELDOUT_SEEDS = range(700, 720)
+
+
+def check_seeds(seeds: list[int], what: str) -> None:
+    """Refuse seeds of the test data (below ``FIRST_TRAIN_SEED``) or of ``HELDOUT_SEEDS``.
+
+    Raises:
+        InputError: Such a seed, named with ``what`` (e.g. ``[data.simulate] seeds``).
+
+    """
+    if bad := [s for s in seeds if s < FIRST_TRAIN_SEED]:
+        msg = (
+            f'{what}: seeds {bad} overlap the held-out test sequences; use '
+            f'{FIRST_TRAIN_SEED} and up'
+        )
+        raise InputError(msg)
+    if bad := [s for s in seeds if s in HELDOUT_SEEDS]:
+        msg = (
+            f'{what}: seeds {bad} are held out for evaluation '
+            f'({HELDOUT_SEEDS.start}-{HELDOUT_SEEDS.stop - 1}); pick others'
+        )
+        raise InputError(msg)
 
 
 @dataclass
@@ -157,6 +181,12 @@ class Augment:
         gradient: Largest linear spatial gradient, as a share of the frame's range.
         noise: Largest std of added white noise, as a share of the frame's range.
         hflip: Flip the clip left-right with probability 0.5.
+        stripes: Largest std of a column and of a row fixed pattern (one offset per
+            column and per row, fixed over the clip, as readout electronics leave), as a
+            share of the frame's range; 0: none. The real clips' high-passed column and
+            row means are 0.2-0.7 % of their 1-99 % span (tests/data).
+        blur: Largest Gaussian blur sigma in pixels, drawn per clip (softer optics, or
+            frames that were not area-resized from a larger sensor); 0: none.
 
     """
 
@@ -165,6 +195,8 @@ class Augment:
     gradient: float = 0.15
     noise: float = 0.02
     hflip: bool = True
+    stripes: float = 0.0
+    blur: float = 0.0
 
     def apply(self, raw: F32, depth: F32, rng: np.random.Generator) -> tuple[F32, F32]:
         """Augment a (T, H, W) raw clip and its depth; returns new arrays."""
@@ -180,8 +212,16 @@ class Augment:
             indexing='ij',
         )
         out = raw * gain + offset + (gy * yy + gx * xx)[None]
+        if self.blur > 0:
+            k = rng.uniform(0.0, self.blur)
+            if k > 0.3:
+                out = np.stack([cv2.GaussianBlur(f, (0, 0), k) for f in out])
         sigma = rng.uniform(0.0, self.noise) * span
         out = out + rng.normal(0.0, sigma, size=out.shape).astype(np.float32)
+        if self.stripes > 0:
+            cols = rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, size=w)
+            rows = rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, size=h)
+            out = out + (rows[:, None] + cols[None, :]).astype(np.float32)[None]
         d = depth
         if self.hflip and rng.random() < 0.5:
             out, d = out[..., ::-1], d[..., ::-1]
@@ -249,42 +289,69 @@ def make_training_sequences(
     thermal_size: tuple[int, int] = (160, 128),
     color_size: tuple[int, int] = (128, 96),
     rgbd_rate_hz: float = 15.0,
+    hires_seeds: tuple[int, ...] = (),
+    ffc_intervals_s: tuple[float, ...] = (),
+    check: bool = True,
 ) -> list[Path]:
     """Render and convert one sequence per scenario and seed; reuse those already there.
 
     The defaults match the recorded test sequences (examples/data) except for the seed,
     which moves the layout, textures, motion jitter and noise. Seeds below
-    ``FIRST_TRAIN_SEED`` are refused: seed 0 is the held-out test data.
+    ``FIRST_TRAIN_SEED`` and the ``HELDOUT_SEEDS`` are refused unless ``check`` is off
+    (the held-out evaluation renders those).
+
+    Args:
+        out_dir: The cache directory.
+        scenarios: Scenarios to render.
+        seeds: One sequence per scenario and seed.
+        duration_s: Length of each sequence.
+        thermal_size: Thermal resolution (width, height).
+        color_size: Colour and depth resolution.
+        rgbd_rate_hz: Colour and depth frame rate (the rate of the associated frames).
+        hires_seeds: Seeds rendered at twice ``thermal_size`` and ``color_size``
+            (``load_sequence`` area-resizes them back, as the ONNX runner resizes larger
+            frames); their directories end in ``_2x``.
+        ffc_intervals_s: Seconds between flat-field corrections; seed ``s`` takes entry
+            ``s % len`` (empty: the simulator's default); directories end in ``_ffc<s>``.
+        check: Refuse test and held-out seeds.
 
     Returns:
-        The sequence directories, ``out_dir/<scenario>_s<seed>``.
+        The sequence directories, ``out_dir/<scenario>_s<seed>[_2x][_ffc<s>]``.
 
     Raises:
-        InputError: A seed that collides with the test sequences.
+        InputError: A seed that collides with the test or held-out sequences.
 
     """
     from thermbench.convert import ConvertOptions, convert_bag
     from thermbench.sim import SimOptions, simulate
 
-    if bad := [s for s in seeds if s < FIRST_TRAIN_SEED]:
-        msg = f'seeds {bad} overlap the held-out test sequences; use {FIRST_TRAIN_SEED} and up'
-        raise InputError(msg)
+    if check:
+        check_seeds(list(seeds), 'training seeds')
     out_dir.mkdir(parents=True, exist_ok=True)
     dirs: list[Path] = []
     for scenario in scenarios:
         for seed in seeds:
-            seq = out_dir / f'{scenario}_s{seed}'
+            name = f'{scenario}_s{seed}'
+            scale = 2 if seed in hires_seeds else 1
+            extra: dict[str, float] = {}
+            if scale > 1:
+                name += '_2x'
+            if ffc_intervals_s:
+                extra['ffc_interval_s'] = ffc_intervals_s[seed % len(ffc_intervals_s)]
+                name += f'_ffc{extra["ffc_interval_s"]:g}'
+            seq = out_dir / name
             dirs.append(seq)
             if (seq / 'associations.txt').is_file():
                 continue
-            bag = out_dir / f'{scenario}_s{seed}.bag'
+            bag = out_dir / f'{name}.bag'
             options = SimOptions(
                 scenario=scenario,
                 duration_s=duration_s,
-                thermal_size=thermal_size,
-                color_size=color_size,
+                thermal_size=(thermal_size[0] * scale, thermal_size[1] * scale),
+                color_size=(color_size[0] * scale, color_size[1] * scale),
                 seed=seed,
                 rgbd_rate_hz=rgbd_rate_hz,
+                **extra,
             )
             simulate(bag, options, fmt='ros1', force=True)
             convert_bag(bag, seq, ConvertOptions(keep_raw=True, depth='sensor'), force=True)

@@ -77,6 +77,8 @@ def training_sequences(config: TrainConfig) -> tuple[list[Path], list[Path]]:
             'scenarios': list(sim.scenarios),
             'duration_s': sim.duration_s,
             'thermal_size': (config.model.width_px, config.model.height),
+            'hires_seeds': sim.hires_seeds,
+            'ffc_intervals_s': sim.ffc_intervals_s,
         }
         sim_dir = config.path(sim.dir)
         train_dirs += make_training_sequences(sim_dir, seeds=list(sim.seeds), **kwargs)
