@@ -1,6 +1,7 @@
 """Thermal refinement on real frames: ORB matches, geometric inliers, stability and speed.
 
     python benchmarks/refine_real.py [--clips optris,boson] [--min-fast 0] [--no-model]
+        [--model NAME_OR_PATH] [--methods temporal,minmax,...]
 
 For every refiner in ``thermbench.thermal.refine`` (defaults), the bundled model's
 ``refined`` image (``model``, ``model+clahe``) and two references, on each real clip in
@@ -143,10 +144,15 @@ def refine_classical(spec: str, frames: list[np.ndarray]) -> tuple[list[np.ndarr
     return images, 1000 * float(np.median(times))
 
 
-def refine_model(after: str | None, frames: list[np.ndarray]) -> tuple[list[np.ndarray], float]:
-    """The bundled model's ``refined`` image (then ``after``), as ``convert`` makes it."""
+def refine_model(
+    after: str | None, frames: list[np.ndarray], model_name: str | None = None
+) -> tuple[list[np.ndarray], float]:
+    """A model's ``refined`` image (then ``after``), as ``convert`` makes it.
+
+    ``model_name`` is a bundled name or an ``.onnx`` path; None is the bundled default.
+    """
     h, w = frames[0].shape
-    model = DepthModel(resolve_model(None), frame_size=(w, h), need_refined=True)
+    model = DepthModel(resolve_model(model_name), frame_size=(w, h), need_refined=True)
     post = parse_refiner(after) if after else None
     images, times = [], []
     for raw in frames:
@@ -163,14 +169,22 @@ def main() -> int:
     parser.add_argument('--clips', default=','.join(CLIPS))
     parser.add_argument('--min-fast', type=int, default=0, help='FAST fallback (0: none)')
     parser.add_argument('--no-model', action='store_true', help='leave out model, model+clahe')
+    parser.add_argument('--model', default=None, help='bundled name or .onnx (default: DEFAULT)')
+    parser.add_argument(
+        '--methods', default='', help='only these classical rows, comma-separated (default: all)'
+    )
     args = parser.parse_args()
     extract = Extractor(args.min_fast)
     clips = {name: load_clip(name) for name in args.clips.split(',')}
     rows: dict[str, dict[str, dict[str, float]]] = {}
     for name, frames in clips.items():
-        for spec in methods(frames) + ([] if args.no_model else ['model', 'model+clahe']):
+        classical = methods(frames)
+        if args.methods:
+            keep = set(args.methods.split(',')) | {DEFAULT_REFINE, *REFERENCES}
+            classical = [m for m in classical if m in keep]
+        for spec in classical + ([] if args.no_model else ['model', 'model+clahe']):
             if spec.startswith('model'):
-                images, ms = refine_model(spec.partition('+')[2] or None, frames)
+                images, ms = refine_model(spec.partition('+')[2] or None, frames, args.model)
             else:
                 images, ms = refine_classical(spec, frames)
             label = 'fixed' if spec.startswith('fixed:') else spec

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from thermbench.evaluation.depth import DepthMetrics, depth_metrics
-from thermbench.train.data import Sequence, load_sequence, minmax
+from thermbench.train.data import HELDOUT_SEEDS, Sequence, load_sequence, minmax
 from thermbench.train.export import (
     architecture,
     compare_rollout,
@@ -80,6 +80,41 @@ def predict_onnx(onnx_path: Path, seq: Sequence, *, threads: int = 2) -> np.ndar
                 if n.startswith('state_in_'):
                     feed[n] = res['state_out_' + n.removeprefix('state_in_')]
     return out
+
+
+def _rendering(cfg: dict[str, Any], width: int, height: int) -> str:
+    """How the run's ``[data.simulate]`` sequences were rendered, in words."""
+    sim = cfg.get('data', {}).get('simulate') or {}
+    text = f'at {width}x{height} thermal, 128x96 RGB-D at 15 Hz'
+    text += f', {sim.get("duration_s", 10.0):g} s each'
+    if hires := sim.get('hires_seeds'):
+        text += (
+            f' (seeds {", ".join(map(str, hires))} at twice that size, area-resized to '
+            f'{width}x{height} as the runner resizes larger frames)'
+        )
+    if ffc := sim.get('ffc_intervals_s'):
+        text += f', an FFC every {" / ".join(f"{v:g}" for v in ffc)} s (by seed)'
+    return text
+
+
+def _augmentation(cfg: dict[str, Any]) -> str:
+    """The run's ``[data.augment]`` in words."""
+    aug = cfg.get('data', {}).get('augment')
+    if not aug:
+        return 'none'
+    parts = [
+        f'gain (up to {aug.get("gain", 0):g}) and offset (up to {aug.get("offset", 0):g} of '
+        'the range) drift over the clip',
+        f'a spatial gradient (up to {aug.get("gradient", 0):g})',
+        f'white noise (std up to {aug.get("noise", 0):g})',
+    ]
+    if aug.get('stripes'):
+        parts.append(f'column and row fixed pattern (std up to {aug["stripes"]:g})')
+    if aug.get('blur'):
+        parts.append(f'Gaussian blur (sigma up to {aug["blur"]:g} px)')
+    if aug.get('hflip'):
+        parts.append('flips')
+    return ', '.join(parts) + ", all as shares of the frame's range"
 
 
 def bundle(
@@ -148,14 +183,15 @@ def bundle(
 ## Training
 
 - Data: {len(train_seqs)} simulated sequences ({', '.join(train_seqs)}), rendered with
-  `thermbench.sim` at 160x128 thermal, 128x96 RGB-D at 15 Hz, 10 s each, converted with
+  `thermbench.sim` {_rendering(cfg, c.width_px, c.height)}, converted with
   `--keep-raw --depth sensor`; validation on {', '.join(val_seqs) or 'none'}. The test sequences
-  (examples/data, seed 0) were never trained or validated on.
+  (examples/data, seed 0) and the held-out seeds {HELDOUT_SEEDS.start}-{HELDOUT_SEEDS.stop - 1}
+  were never trained or validated on.
 - {start}{ckpt.get('step')} steps of AdamW (lr {optim.get('lr')}, batch {optim.get('batch')}
   clips of {optim.get('clip_length')} frames, truncated BPTT within a clip), loss 0.9 SIlog +
   0.4 SSIM + 0.1 ordering + 0.1 edge-aware smoothness; {float(ckpt.get('wall_s', 0)) / 60:.1f}
   min on one CPU core (shared with other jobs).
-- Augmentation: gain and offset drift over the clip, a spatial gradient, white noise, flips.
+- Augmentation: {_augmentation(cfg)}.
 
 ## Metrics on the simulated sequences (examples/data, through onnxruntime)
 
