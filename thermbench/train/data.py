@@ -219,9 +219,9 @@ class Augment:
         sigma = rng.uniform(0.0, self.noise) * span
         out = out + rng.normal(0.0, sigma, size=out.shape).astype(np.float32)
         if self.stripes > 0:
-            cols = rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, size=w)
-            rows = rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, size=h)
-            out = out + (rows[:, None] + cols[None, :]).astype(np.float32)[None]
+            cols = np.asarray(rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, w), np.float32)
+            rows = np.asarray(rng.normal(0.0, rng.uniform(0.0, self.stripes) * span, h), np.float32)
+            out = out + (rows[:, None] + cols[None, :])[None]
         d = depth
         if self.hflip and rng.random() < 0.5:
             out, d = out[..., ::-1], d[..., ::-1]
@@ -333,12 +333,12 @@ def make_training_sequences(
         for seed in seeds:
             name = f'{scenario}_s{seed}'
             scale = 2 if seed in hires_seeds else 1
-            extra: dict[str, float] = {}
+            ffc_s = SimOptions.ffc_interval_s  # the simulator's default
             if scale > 1:
                 name += '_2x'
             if ffc_intervals_s:
-                extra['ffc_interval_s'] = ffc_intervals_s[seed % len(ffc_intervals_s)]
-                name += f'_ffc{extra["ffc_interval_s"]:g}'
+                ffc_s = ffc_intervals_s[seed % len(ffc_intervals_s)]
+                name += f'_ffc{ffc_s:g}'
             seq = out_dir / name
             dirs.append(seq)
             if (seq / 'associations.txt').is_file():
@@ -351,7 +351,7 @@ def make_training_sequences(
                 color_size=(color_size[0] * scale, color_size[1] * scale),
                 seed=seed,
                 rgbd_rate_hz=rgbd_rate_hz,
-                **extra,
+                ffc_interval_s=ffc_s,
             )
             simulate(bag, options, fmt='ros1', force=True)
             convert_bag(bag, seq, ConvertOptions(keep_raw=True, depth='sensor'), force=True)
