@@ -25,6 +25,7 @@ def test_the_ci_suite_expands_to_one_pipeline_per_recorded_sequence() -> None:
         'ci_dark_circle.toml',
         'ci_uav_corridor.toml',
         'ci_dark_circle_model.toml',  # thermal only: the bundled model's depth and image
+        'ci_street_walk.toml',  # outdoors: far street and sky without sensor depth
     ]
     stored = json.loads(BASELINE.read_text())['pipelines']
     assert set(stored) == {f.stem for f in files}
