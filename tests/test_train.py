@@ -438,7 +438,7 @@ def test_export_cli_without_refined_for_no_trn(tmp_path: Path) -> None:
     ckpt = tmp_path / 'c.pt'
     torch.save({'model_config': model.config.to_dict(), 'model_state': model.state_dict()}, ckpt)
     args = argparse.Namespace(
-        checkpoint=ckpt, output=tmp_path / 'n.onnx', check_frames=5, fps=False
+        checkpoint=ckpt, output=tmp_path / 'n.onnx', check_frames=5, fps=False, force=False
     )
     assert train_cli.run_export(args) == 0
     sess = ort.InferenceSession(str(tmp_path / 'n.onnx'), providers=['CPUExecutionProvider'])
