@@ -320,8 +320,8 @@ CAPTIONS = {
     'xyz': 'Position x, y and z (metres) against time (seconds from the first ground-truth '
     'pose): the ground truth (dashed) and {subject} after alignment.',
     'axis_errors': 'Error per axis, |e_x|, |e_y|, |e_z| (metres), against time (seconds) for '
-    "{subject}; each dashed line and its legend entry (ME) is that estimate's mean error on "
-    'that axis.',
+    "{subject}; each dashed line and its legend entry ('mean ... m') is that estimate's mean "
+    'absolute error on that axis.',
     # thermbench sweep's figures
     'ate_per_cell': 'ATE RMSE (metres) of {subject} over its runs: the line is the median, the '
     'box the quartiles, the whiskers reach 1.5 IQR, circles are runs beyond them.',
