@@ -227,6 +227,17 @@ def read_baseline(path: Path, *, rerecorded: frozenset[str] = frozenset()) -> di
     return pipelines
 
 
+def _stored(baseline: Path, rules: dict[str, dict[str, Any]], *, update: bool) -> dict[str, Any]:
+    """The baseline's entries, checked to cover every name in ``rules`` unless ``update``."""
+    if not update and not baseline.exists():
+        msg = f'baseline {baseline} does not exist; create it with --update-baseline'
+        raise InputError(msg)
+    stored = read_baseline(baseline, rerecorded=frozenset(rules) if update else frozenset())
+    if not update:
+        _check_covers(baseline, stored, rules)
+    return stored
+
+
 def _check_covers(path: Path, stored: dict[str, Any], rules: dict[str, dict[str, Any]]) -> None:
     foreign = [n for n in rules if n not in stored]
     if foreign:
@@ -272,12 +283,7 @@ def regress(
         plan.pipe.name: _rules(plan.pipe.path, plan.pipe.table('regress'), plan.metrics)
         for plan in plans
     }
-    if not update and not baseline.exists():
-        msg = f'baseline {baseline} does not exist; create it with --update-baseline'
-        raise InputError(msg)
-    stored = read_baseline(baseline, rerecorded=frozenset(rules) if update else frozenset())
-    if not update:
-        _check_covers(baseline, stored, rules)
+    stored = _stored(baseline, rules, update=update)
     for plan in plans:
         check_out(plan, out_root, force=force)
     report = RegressReport()
@@ -352,12 +358,7 @@ def regress_sweep(
             raise InputError(msg)
         names[cell.key] = name
     rules = dict.fromkeys(names.values(), table)
-    if not update and not baseline.exists():
-        msg = f'baseline {baseline} does not exist; create it with --update-baseline'
-        raise InputError(msg)
-    stored = read_baseline(baseline, rerecorded=frozenset(rules) if update else frozenset())
-    if not update:
-        _check_covers(baseline, stored, rules)
+    stored = _stored(baseline, rules, update=update)
     out = check_sweep_out(sweep, out_root)
     status(f'regress: sweep {sweep.name}, {len(sweep.cells)} cells x {sweep.repeats} repeats')
     report = RegressReport()
