@@ -170,9 +170,13 @@ def test_compare_bright_suite_reports_rgbd_and_thermal_side_by_side(
         f'| Euclidean RMSE | m | {rgbd["rmse_median"]:.4f} | {thermal["rmse_median"]:.4f} |' in md
     )
     assert '| item | bright_rgbd | bright_thermal |' in md and '| runs | 1 of 1 runs |' in md
-    for n, fig in enumerate(report['figures'], 1):
+    assert {Path(f['path']).suffix for f in report['figures']} == {'.png', '.pdf'}
+    for fig in report['figures']:
         assert (tmp_path / 'compare_bright' / fig['path']).stat().st_size > 10_000
+    pngs = [f for f in report['figures'] if f['path'].endswith('.png')]  # Markdown shows these
+    for n, _ in enumerate(pngs, 1):
         assert f'*Figure {n}. compare_bright (bright_rgbd, ' in md
+    assert f'*Figure {len(pngs) + 1}.' not in md
     assert report['members']['bright_thermal']['runs_evaluated'] == 1
 
 

@@ -149,7 +149,8 @@ def test_run_pipeline_shows_stages_and_live_bars_on_a_terminal_and_nothing_on_a_
     assert 'frame/s' in err and '\r' in err
     assert 'frame/s' not in out and 'report.md' in out
 
-    code, out, err = _thermbench(argv, tmp_path, tty=False)  # the sequence is reused
+    # The second run replaces the first's report (--force) and reuses its sequence.
+    code, out, err = _thermbench([*argv, '--force'], tmp_path, tty=False)
     assert code == 0, err
     assert err == ''
     assert 'sequence reused' in out and 'frame/s' not in out
