@@ -597,8 +597,11 @@ def figures_markdown(figures: Sequence[str], subject: str, title: str) -> str:
     return '\n\n'.join(blocks)
 
 
-def figure_title(report: PipelineReport) -> str:
-    """What a pipeline's figures show: the pipeline, its image and its alignment."""
+def caption_subject(report: PipelineReport) -> str:
+    """What a pipeline's figures show, as their captions begin: pipeline, image, alignment.
+
+    The figures' own titles are ``plots.figure_title``'s.
+    """
     where = f', {report.image}' if report.image else ''
     return f'{report.name}{where}, {"/".join(report.alignments)} alignment'
 
@@ -662,7 +665,7 @@ def pipeline_markdown(report: PipelineReport) -> str:
         # The PDFs (for a paper) are listed in report.json; Markdown shows the PNGs.
         parts += [
             '## Figures',
-            figures_markdown(shown, 'each run (its own colour)', figure_title(report)),
+            figures_markdown(shown, 'each run (its own colour)', caption_subject(report)),
         ]
     return '\n\n'.join(parts) + '\n'
 
@@ -681,7 +684,7 @@ def pipeline_json(report: PipelineReport, **extra: Any) -> dict[str, Any]:
     """
     s = report.session
     metrics = report_metrics(report)
-    title = figure_title(report)
+    title = caption_subject(report)
     return {
         'pipeline': report.name,
         'description': report.description,
@@ -775,7 +778,7 @@ def suite_markdown(
     listed = '\n'.join(f'- {n}: [{link}](../{link})' for n, link in links)
     parts += ['Per-pipeline reports (each run, coverage, map resets):\n' + listed]
     if figures:
-        title = f'{name} ({"; ".join(figure_title(m) for m in members)})'
+        title = f'{name} ({"; ".join(caption_subject(m) for m in members)})'
         subject = "each pipeline's median run (by RMSE)"
         parts += ['## Figures', figures_markdown(figures, subject, title)]
     return '\n\n'.join(parts) + '\n'

@@ -64,10 +64,6 @@ class _Materials:
         return self.take(seeds)
 
 
-def _material_table(scene: Scene, hits: Hits, attr: str, missing: float) -> F32:
-    return _Materials(scene, hits).field(attr, missing)
-
-
 def apparent_temperature(scene: Scene, hits: Hits) -> F32:
     """Brightness temperature (degrees Celsius) each pixel of the thermal camera sees.
 
@@ -433,7 +429,7 @@ class DepthSensor:
         """The 16UC1 depth frame (millimetres, 0 = no data) for these hits."""
         z = hits.depth_m
         valid = np.isfinite(z) & (z > self.min_range_m) & (z < self.max_range_m)
-        valid &= _material_table(scene, hits, 'depth_valid', 0.0) > 0.5
+        valid &= _Materials(scene, hits).field('depth_valid', 0.0) > 0.5
         zf = np.where(valid, z, 1.0).astype(np.float32)
         fb = np.float32(self.stereo_fx * self.baseline_m)
         # Stereo matching errors are correlated over the matching window.
