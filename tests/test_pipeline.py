@@ -109,8 +109,12 @@ def test_demo_pipeline_runs_end_to_end_and_reuses_its_sequence(
         assert (out / fig['path']).stat().st_size > 10_000
         assert (f'({fig["path"]})' in md) == fig['path'].endswith('.png')  # no PDF in Markdown
     pngs = [f for f in report['figures'] if f['path'].endswith('.png')]
+    # Each caption begins with the figure's own title, word for word (before: 'demo,
+    # thermal 160x128, se3 alignment' under 'bright_line | ... | SE(3)-aligned').
+    title = 'bright_line | demo: ORB-SLAM3 RGB-D on thermal 160x128, 2 runs | SE(3)-aligned'
+    assert report['figure_title'] == title and report['sequence'] == 'bright_line'
     for n, fig in enumerate(pngs, 1):
-        assert f'({fig["path"]})\n\n*Figure {n}. demo, thermal 160x128, se3 alignment: ' in md
+        assert f'({fig["path"]})\n\n*Figure {n}. {title}: ' in md
     assert '\n\n\n' not in md
     assert json.loads((out / 'pipeline.json').read_text())['name'] == 'demo'
     mtime = (out / 'sequence' / 'rgb.txt').stat().st_mtime
@@ -174,10 +178,37 @@ def test_compare_bright_suite_reports_rgbd_and_thermal_side_by_side(
     for fig in report['figures']:
         assert (tmp_path / 'compare_bright' / fig['path']).stat().st_size > 10_000
     pngs = [f for f in report['figures'] if f['path'].endswith('.png')]  # Markdown shows these
+    # The figures name the sequence both members recorded (before: none), and their
+    # captions begin with that title.
+    title = 'bright_line | compare_bright: median run of each pipeline | SE(3)-aligned'
+    assert report['figure_title'] == title
     for n, _ in enumerate(pngs, 1):
-        assert f'*Figure {n}. compare_bright (bright_rgbd, ' in md
+        assert f'*Figure {n}. {title}: ' in md
     assert f'*Figure {len(pngs) + 1}.' not in md
     assert report['members']['bright_thermal']['runs_evaluated'] == 1
+
+
+def test_a_suite_draws_only_the_members_of_the_sequence_its_ground_truth_is_of(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: dark_circle's median run was drawn over bright_line's ground truth, under a
+    # title naming no sequence.
+    for name in ('bright_line', 'dark_circle'):
+        (tmp_path / f'{name}.toml').write_text(
+            f'[pipeline]\nname = "{name}_4s"\n[input]\nbag = '
+            f'"{ROOT / "examples" / "data" / f"{name}.bag"}"\n'
+            '[convert]\nend_s = 4.0\n[slam]\nruns = 1\n'
+        )
+    suite = tmp_path / 'two.toml'
+    suite.write_text('[suite]\npipelines = ["bright_line.toml", "dark_circle.toml"]\n')
+    assert main(['run', str(suite), '--out', str(tmp_path / 'out')]) == 0
+    capsys.readouterr()
+    report = json.loads((tmp_path / 'out' / 'two' / 'report.json').read_text())
+    assert report['figure_title'].startswith('bright_line | two: median run of each pipeline | ')
+    md = (tmp_path / 'out' / 'two' / 'report.md').read_text()
+    assert 'Not drawn (recorded on other sequences): dark_circle_4s.' in md
+    assert 'median run of each pipeline on bright_line; ground truth of bright_line_4s.' in md
+    assert report['members']['dark_circle_4s']['sequence'] == 'dark_circle'
 
 
 def test_a_suite_with_a_missing_member_is_one_line(

@@ -19,12 +19,12 @@ from thermbench.evaluation.plots import (
     FIGURES,
     GAP_FACTOR,
     figure_3d,
-    figure_title,
     figure_top_view,
     figure_xyz,
     with_gaps,
     write_figures,
 )
+from thermbench.evaluation.report import figure_title
 from thermbench.evaluation.trajectory import AteResult, Trajectory, ate, read_tum
 
 if TYPE_CHECKING:

@@ -64,6 +64,7 @@ def _demo_like(session: SessionAte, **extra: object) -> report.PipelineReport:
         'groundtruth_s': (first, last),
         'image': 'thermal 160x128',
         'image_px': (160, 128),
+        'sequence': 'bright_line',
         **extra,
     }
     return report.PipelineReport('demo', **fields)  # type: ignore[arg-type]
@@ -83,12 +84,37 @@ def test_a_pipeline_report_says_runs_spread_units_alignment_and_captions() -> No
     # One row per run, with units in the head.
     assert '| run | poses matched (count) | coverage (%) |' in md
     assert all(f'| run_0{i} | 200 |' in md for i in (1, 2, 3))
-    # A caption under every figure, naming the pipeline, the image and the alignment.
+    # A caption under every figure, naming the sequence, the pipeline and the alignment.
     for n, name in enumerate(FIGURES, 1):
-        assert f'![{name}](figures/{name}.png)\n\n*Figure {n}. demo, thermal 160x128, se3' in md
+        assert f'![{name}](figures/{name}.png)\n\n*Figure {n}. bright_line | demo | SE(3)-al' in md
     assert 'not deterministic' in md and 'slam.runs' in md and '160x128 pixels' in md
     # No description: no empty paragraph.
     assert '\n\n\n' not in md
+
+
+def test_a_caption_begins_with_the_title_its_figure_carries_word_for_word() -> None:
+    # Before: the title read 'bright_line | demo: ORB-SLAM3 RGB-D on thermal, 3 runs |
+    # SE(3)-aligned' and its caption 'demo, thermal 160x128, se3 alignment'.
+    session = _session()
+    made_by = f'demo: {report.slam_name("rgbd", "thermal 160x128")}, 3 runs'
+    title = report.figure_title('bright_line', made_by, session.runs)
+    assert title == 'bright_line | demo: ORB-SLAM3 RGB-D on thermal 160x128, 3 runs | SE(3)-aligned'
+    titled = _demo_like(session, title=title)
+    md = report.pipeline_markdown(titled)
+    for n, name in enumerate(FIGURES, 1):
+        assert f'(figures/{name}.png)\n\n*Figure {n}. {title}: ' in md
+    data = report.pipeline_json(titled)
+    assert data['figure_title'] == title and data['sequence'] == 'bright_line'
+    assert all(f['caption'].startswith(f'{title}: ') for f in data['figures'])
+    # A suite's captions begin with its comparison figures' title too.
+    suite_title = report.figure_title('bright_line', 's: median run of each pipeline', session.runs)
+    figures = ['figures/trajectory_top.png']
+    md = report.suite_markdown('s', description='', source='src', members=[titled],
+                               links=[('demo', 'demo/report.md')], figures=figures,
+                               title=suite_title)  # fmt: skip
+    assert f'*Figure 1. {suite_title}: Top view' in md
+    caption = report.suite_json('s', [titled], figures, suite_title)['figures'][0]['caption']
+    assert caption.startswith(f'{suite_title}: Top view')
 
 
 def test_every_figure_the_plots_write_has_its_own_caption() -> None:
@@ -119,7 +145,9 @@ def test_report_json_holds_what_the_markdown_says() -> None:
     assert data['alignment']['methods'] == ['se3']
     assert data['versions'] == {'thermbench': '0', 'pyorbslam3': '1'}
     assert data['runs_evaluated'] == 3 == data['runs_total']
-    assert all(f['caption'].startswith('demo, thermal 160x128, se3') for f in data['figures'])
+    assert all(
+        f['caption'].startswith('bright_line | demo | SE(3)-aligned: ') for f in data['figures']
+    )
     assert data['reading'] in report.pipeline_markdown(_demo_like(session))
 
 

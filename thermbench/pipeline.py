@@ -40,11 +40,13 @@ from thermbench.convert import MODEL, ConvertOptions, _check_options, convert_ba
 from thermbench.errors import InputError, ThermbenchError, prefixed
 from thermbench.evaluation.choices import EvaluateOptions
 from thermbench.evaluation.depth import depth_pairs, evaluate_depth
-from thermbench.evaluation.plots import figure_title, slam_name, write_figures
+from thermbench.evaluation.plots import write_figures
 from thermbench.evaluation.report import (
     PipelineReport,
+    figure_title,
     pipeline_json,
     pipeline_markdown,
+    slam_name,
     suite_json,
     suite_markdown,
 )
@@ -639,9 +641,9 @@ def execute(plan: Plan, *, out_root: Path = Path('out'), force: bool = False) ->
         if figures.exists():
             shutil.rmtree(figures)
         figures.mkdir()
-        slam = slam_name(plan.slam.mode, plan.convert.image)
-        made_by = f'{pipe.name}: {slam}, {len(result.runs)} runs'
-        title = figure_title(bag.stem, made_by, result.runs)
+        image, _ = _image_seen(out, plan)
+        made_by = f'{pipe.name}: {slam_name(plan.slam.mode, image)}, {len(result.runs)} runs'
+        title = figure_title(_sequence_name(plan, bag), made_by, result.runs)
         groundtruth = read_tum(seq / 'groundtruth.txt')
         figure_files = write_figures(figures, groundtruth, result.runs, title=title)
     if (seq / 'depth_gt').is_dir():
@@ -655,6 +657,7 @@ def execute(plan: Plan, *, out_root: Path = Path('out'), force: bool = False) ->
         result,
         metrics,
         figures=figure_files,
+        title=title,
         stages=stages,
         reused=reused,
         groundtruth_s=(float(stamps[0]), float(stamps[-1])) if len(stamps) else None,
@@ -834,38 +837,55 @@ def _median_run(result: SessionAte) -> AteResult:
 
 
 def _write_comparison(out: Path, suite: Pipeline, members: list[PipelineResult]) -> Path:
-    names = [m.out_dir.name for m in members]
+    reports = [m.report or PipelineReport(m.out_dir.name, metrics=m.metrics) for m in members]
+    measured = [
+        (m, r) for m, r in zip(members, reports, strict=True) if m.ate is not None and m.ate.runs
+    ]
+    # One ground truth is drawn: only the members recorded on its sequence go on it.
+    sequence = measured[0][1].sequence if measured else ''
+    shown = [(m, m.ate) for m, r in measured if r.sequence == sequence and m.ate is not None]
+    elsewhere = [m.out_dir.name for m, r in measured if r.sequence != sequence]
     figures: list[Path] = []
-    shown = [(m, m.ate) for m in members if m.ate is not None and m.ate.runs]
+    title = ''
     if shown and shown[0][0].groundtruth is not None:
         folder = out / 'figures'
         if folder.exists():
             shutil.rmtree(folder)
+        medians = [_median_run(ate) for _, ate in shown]
+        title = figure_title(sequence, f'{suite.name}: median run of each pipeline', medians)
         figures = write_figures(
             folder,
             read_tum(shown[0][0].groundtruth),
-            medians := [_median_run(ate) for _, ate in shown],
+            medians,
             labels=[m.out_dir.name for m, _ in shown],
-            title=figure_title('', f'{suite.name}: median run of each pipeline', medians),
+            title=title,
         )
-    reports = [m.report or PipelineReport(m.out_dir.name, metrics=m.metrics) for m in members]
     shown_figures = [str(f.relative_to(out)) for f in figures]
     data = suite_json(
         suite.name,
         reports,
         shown_figures,
+        title,
         reports={m.out_dir.name: str(m.report_md) for m in members},
         thermbench=__version__,
     )
     write_atomic(out / 'report.json', json.dumps(data, indent=2) + '\n')
+    drawn = (
+        f' Figures: the median run of each pipeline on {sequence or "its sequence"}; ground '
+        f'truth of {shown[0][0].out_dir.name}.'
+        if figures
+        else ''
+    )
+    if elsewhere:
+        drawn += f' Not drawn (recorded on other sequences): {", ".join(elsewhere)}.'
     md = suite_markdown(
         suite.name,
         description=suite.table('pipeline').get('description', ''),
-        source=f'Suite: `{suite.path}`; thermbench {__version__}. Figures: the median run of '
-        f'each pipeline; ground truth of {names[0]}.',
+        source=f'Suite: `{suite.path}`; thermbench {__version__}.{drawn}',
         members=reports,
         links=[(m.out_dir.name, str(m.report_md.relative_to(out.parent))) for m in members],
         figures=[f for f in shown_figures if f.endswith('.png')],
+        title=title,
     )
     path = out / 'report.md'
     write_atomic(path, md)
@@ -905,16 +925,14 @@ def _pipeline_report(
     metrics: dict[str, float | None],
     *,
     figures: list[Path],
+    title: str,
     stages: dict[str, float],
     reused: bool,
     groundtruth_s: tuple[float, float] | None,
 ) -> PipelineReport:
     """What the report says of a run: its setup in words, versions, the ATE of each run."""
     meta = _read_json(out / 'sequence' / 'thermbench.json')
-    camera = meta.get('image_camera') or {}
-    width, height = camera.get('width'), camera.get('height')
-    kind = (meta.get('topics') or {}).get('image') or plan.convert.image
-    image = f'{kind} {width}x{height}' if width and height else str(kind)
+    image, size = _image_seen(out, plan)
     ffc = int((meta.get('dropped') or {}).get('ffc_frozen') or 0)
     frames = f', {meta["frames_written"]} frames' if 'frames_written' in meta else ''
     fps = f' at {meta["fps"]:g} fps' if meta.get('fps') else ''
@@ -964,9 +982,30 @@ def _pipeline_report(
         stages_s=stages,
         groundtruth_s=groundtruth_s,
         image=image,
-        image_px=(int(width), int(height)) if width and height else None,
+        image_px=size,
         ffc_dropped=ffc,
+        sequence=_sequence_name(plan, bag),
+        title=title,
     )
+
+
+def _image_seen(out: Path, plan: Plan) -> tuple[str, tuple[int, int] | None]:
+    """The image ORB-SLAM3 saw in words (``thermal 160x128``) and its size, as converted."""
+    meta = _read_json(out / 'sequence' / 'thermbench.json')
+    camera = meta.get('image_camera') or {}
+    width, height = camera.get('width'), camera.get('height')
+    kind = (meta.get('topics') or {}).get('image') or plan.convert.image
+    if width and height:
+        return f'{kind} {width}x{height}', (int(width), int(height))
+    return str(kind), None
+
+
+def _sequence_name(plan: Plan, bag: Path) -> str:
+    """The recording's name: the bag's stem, or what ``[input.simulate]`` simulated."""
+    if plan.simulation is None:
+        return bag.stem
+    sim, _ = plan.simulation
+    return f'{sim.scenario} seed {sim.seed} (simulated)'
 
 
 def _read_json(path: Path) -> dict[str, Any]:

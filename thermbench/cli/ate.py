@@ -161,7 +161,8 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is not None:
         write_result(args.csv, errors_csv(rows))
     if args.plot is not None:
-        from thermbench.evaluation.plots import figure_title, write_figures
+        from thermbench.evaluation.plots import write_figures
+        from thermbench.evaluation.report import figure_title
 
         made = not args.plot.exists()
         title = args.title
@@ -206,7 +207,7 @@ def _record(path: Path) -> dict[str, Any]:
 
 def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -> str:
     """What the figures say made the estimates: labels, else ORB-SLAM3's mode per estimate."""
-    from thermbench.evaluation.plots import slam_name
+    from thermbench.evaluation.report import slam_name
 
     runs = {name: len(s.runs) for name, s in sessions}
     names = []

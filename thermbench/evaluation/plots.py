@@ -2,7 +2,8 @@
 
 Each figure is one panel group about a paper column wide (3.5 in) with 8 pt text, so it
 can go into a paper as written, as PNG (300 dpi) and PDF (vector, editable text). A title
-names what is shown: the sequence, the pipeline and the alignment (``figure_title``).
+names what is shown: the sequence, the pipeline and the alignment (``report.figure_title``,
+which a report's captions begin with too).
 Trajectories keep their gaps: where the poses skip more than ``GAP_FACTOR`` times their
 usual step (a flat-field correction, lost tracking), the line stops and starts again
 instead of drawing a straight line across. The top and the 3D view have one scale on
@@ -68,50 +69,10 @@ _GT_COLOR = 'black'
 # Colour-blind safe (Okabe-Ito), distinct in gray print by lightness.
 _COLORS = ('#0072B2', '#D55E00', '#009E73', '#CC79A7', '#E69F00', '#56B4E9', '#F0E442')
 _AXES = ('x', 'y', 'z')
-_ALIGNED = {
-    'se3': 'SE(3)-aligned',
-    'sim3': 'Sim(3)-aligned (with scale)',
-    'origin': 'aligned at the first pose',
-    'none': 'not aligned',
-}
 _VIEW = (30, -60)  # elevation and azimuth of the 3D view, degrees
 _LEAST_SIDE = 0.35  # the 3D box's shortest side, as a share of its longest
 _LABELPAD = (10, 6, 0)  # of x, y and z in the 3D view, points
-_MODES = {'rgbd': 'RGB-D', 'mono': 'monocular'}
 _TITLE_CHARS = 62  # what fits a column at 8 pt; a longer title wraps
-
-
-def slam_name(mode: str, image: str | None = None) -> str:
-    """ORB-SLAM3 and its mode (``rgbd``, ``mono``) in a reader's words, with the image fed.
-
-    >>> slam_name('rgbd', 'thermal')
-    'ORB-SLAM3 RGB-D on thermal'
-    """
-    name = f'ORB-SLAM3 {_MODES.get(mode, mode)}'
-    return f'{name} on {image}' if image else name
-
-
-def figure_title(sequence: str, pipeline: str, results: Sequence[AteResult]) -> str:
-    """The title every figure carries: sequence, pipeline and how the estimates were aligned.
-
-    Args:
-        sequence: The sequence's name (``bright_line``).
-        pipeline: What made the estimates (``demo: ORB-SLAM3 RGB-D, 3 runs``).
-        results: The results drawn; their alignment is read from them. Results aligned
-            in different ways say each one's.
-
-    Returns:
-        ``sequence | pipeline | alignment``, e.g.
-        ``bright_line | demo: ORB-SLAM3 RGB-D | SE(3)-aligned``.
-    """
-    methods = list(dict.fromkeys(r.alignment.method for r in results))
-    aligned = ', '.join(_ALIGNED.get(m, f'aligned by {m}') for m in methods)
-    partial = {
-        r.alignment.poses_used for r in results if r.alignment.poses_used < r.coverage.matched
-    }
-    if len(partial) == 1 and methods and methods[0] in {'se3', 'sim3'}:
-        aligned += f' on the first {partial.pop()} poses'
-    return ' | '.join(part for part in (sequence, pipeline, aligned) if part)
 
 
 def _color(i: int) -> str:
@@ -401,8 +362,8 @@ def write_figures(
         groundtruth: Drawn as a dashed black line.
         results: The aligned estimates, one colour each.
         labels: Their names in the legends; None: each result's label.
-        title: Above every figure; ``figure_title`` makes one naming the sequence, the
-            pipeline and the alignment. Empty: no title.
+        title: Above every figure; ``report.figure_title`` makes one naming the sequence,
+            the pipeline and the alignment. Empty: no title.
         formats: ``png``, ``pdf`` or both (default): each figure in each format.
 
     Returns:

@@ -329,6 +329,46 @@ CAPTIONS = {
     'runs of {subject}.',
 }
 _STATE_WORDS = {'partial': 'interrupted', 'failed': 'marked failed'}
+_ALIGNED = {
+    'se3': 'SE(3)-aligned',
+    'sim3': 'Sim(3)-aligned (with scale)',
+    'origin': 'aligned at the first pose',
+    'none': 'not aligned',
+}
+_MODES = {'rgbd': 'RGB-D', 'mono': 'monocular'}
+
+
+def slam_name(mode: str, image: str | None = None) -> str:
+    """ORB-SLAM3 and its mode (``rgbd``, ``mono``) in a reader's words, with the image fed.
+
+    >>> slam_name('rgbd', 'thermal 160x128')
+    'ORB-SLAM3 RGB-D on thermal 160x128'
+    """
+    name = f'ORB-SLAM3 {_MODES.get(mode, mode)}'
+    return f'{name} on {image}' if image else name
+
+
+def figure_title(sequence: str, pipeline: str, results: Sequence[AteResult]) -> str:
+    """What a figure shows, in one wording: its title, and how its caption begins.
+
+    Args:
+        sequence: The sequence's name (``bright_line``).
+        pipeline: What made the estimates (``demo: ORB-SLAM3 RGB-D, 3 runs``).
+        results: The results drawn; their alignment is read from them. Results aligned
+            in different ways say each one's.
+
+    Returns:
+        ``sequence | pipeline | alignment``, e.g.
+        ``bright_line | demo: ORB-SLAM3 RGB-D | SE(3)-aligned``.
+    """
+    methods = list(dict.fromkeys(r.alignment.method for r in results))
+    aligned = ', '.join(_ALIGNED.get(m, f'aligned by {m}') for m in methods)
+    partial = {
+        r.alignment.poses_used for r in results if r.alignment.poses_used < r.coverage.matched
+    }
+    if len(partial) == 1 and methods and methods[0] in {'se3', 'sim3'}:
+        aligned += f' on the first {partial.pop()} poses'
+    return ' | '.join(part for part in (sequence, pipeline, aligned) if part)
 
 
 @dataclass(frozen=True)
@@ -350,6 +390,10 @@ class PipelineReport:
         image: The image ORB-SLAM3 saw, e.g. ``thermal 160x128``.
         image_px: Its width and height in pixels (None: not known).
         ffc_dropped: Frames the converter dropped, frozen by a flat-field correction.
+        sequence: The recording's name (the bag's stem, or the simulated scenario and
+            seed); a suite draws only members of one sequence in one figure.
+        title: The title its figures carry (``figure_title``); their captions begin with
+            it. Empty: made from the name, the sequence and the results.
 
     """
 
@@ -366,6 +410,8 @@ class PipelineReport:
     image: str = ''
     image_px: tuple[int, int] | None = None
     ffc_dropped: int = 0
+    sequence: str = ''
+    title: str = ''
 
     @property
     def results(self) -> list[AteResult]:
@@ -598,12 +644,8 @@ def figures_markdown(figures: Sequence[str], subject: str, title: str) -> str:
 
 
 def caption_subject(report: PipelineReport) -> str:
-    """What a pipeline's figures show, as their captions begin: pipeline, image, alignment.
-
-    The figures' own titles are ``plots.figure_title``'s.
-    """
-    where = f', {report.image}' if report.image else ''
-    return f'{report.name}{where}, {"/".join(report.alignments)} alignment'
+    """How a pipeline's captions begin: the title its figures carry, word for word."""
+    return report.title or figure_title(report.sequence, report.name, report.results)
 
 
 def _summary_table(reports: Sequence[PipelineReport], *, split: bool) -> str:
@@ -688,6 +730,8 @@ def pipeline_json(report: PipelineReport, **extra: Any) -> dict[str, Any]:
     return {
         'pipeline': report.name,
         'description': report.description,
+        'sequence': report.sequence,
+        'figure_title': title,
         'setup': dict(report.setup),
         'alignment': {
             'methods': report.alignments,
@@ -748,6 +792,7 @@ def suite_markdown(
     members: Sequence[PipelineReport],
     links: Sequence[tuple[str, str]],
     figures: Sequence[str],
+    title: str = '',
 ) -> str:
     """A suite's ``report.md``: the members side by side, with the rows of their reports.
 
@@ -759,6 +804,7 @@ def suite_markdown(
         links: Each member's name and its report's path relative to the suite's folder's
             parent.
         figures: Figure paths relative to the report.
+        title: The title the figures carry (``figure_title``); their captions begin with it.
 
     """
     items = list(dict.fromkeys(k for m in members for k, _ in _setup_rows(m)))
@@ -778,14 +824,17 @@ def suite_markdown(
     listed = '\n'.join(f'- {n}: [{link}](../{link})' for n, link in links)
     parts += ['Per-pipeline reports (each run, coverage, map resets):\n' + listed]
     if figures:
-        title = f'{name} ({"; ".join(caption_subject(m) for m in members)})'
         subject = "each pipeline's median run (by RMSE)"
-        parts += ['## Figures', figures_markdown(figures, subject, title)]
+        parts += ['## Figures', figures_markdown(figures, subject, title or name)]
     return '\n\n'.join(parts) + '\n'
 
 
 def suite_json(
-    name: str, members: Sequence[PipelineReport], figures: Sequence[str], **extra: Any
+    name: str,
+    members: Sequence[PipelineReport],
+    figures: Sequence[str],
+    title: str = '',
+    **extra: Any,
 ) -> dict[str, Any]:
     """A suite's ``report.json``: each member's report as data, the comparison, captions."""
     subject = "each pipeline's median run (by RMSE)"
@@ -794,6 +843,9 @@ def suite_json(
         'comparison': _compare_said(members),
         'pipelines': {m.name: dict(m.metrics) for m in members},
         'members': {m.name: pipeline_json(m) for m in members},
-        'figures': [{'path': f, 'caption': caption(f, subject)} for f in figures],
+        'figure_title': title,
+        'figures': [
+            {'path': f, 'caption': f'{title or name}: {caption(f, subject)}'} for f in figures
+        ],
         **extra,
     }
