@@ -10,6 +10,8 @@ convert bag --depth none --intrinsics optris_pi450_ntu_eee_irlab.yml --refine SP
 each refinement, and run ``--runs`` times with ``thermbench run-slam --mode mono``. The
 clip has no ground truth: the table gives, per run, the share of frames tracked, the
 frame where tracking started (ORB-SLAM3's monocular initialisation) and the maps.
+``fixed`` alone is ``fixed:LO,HI`` on the clip's 1-99 % range, as in ``refine_real.py``
+(a spec with a comma cannot be given in the comma-separated ``--refine``).
 
 ``model`` is the bundled T-RefNet's refined image as convert makes it now (its tone
 mapping fitted at 160x128 and applied at the camera's size, ``thermbench.depth.upsample``);
@@ -66,6 +68,12 @@ def write_bag(path: Path, raw: list[np.ndarray]) -> None:
             )
 
 
+def fixed_range(raw: list[np.ndarray]) -> str:
+    """``fixed`` on the clip's 1-99 % range of raw counts."""
+    lo, hi = (int(v) for v in np.percentile(np.stack(raw), (1, 99)))
+    return f'fixed:{lo},{hi}'
+
+
 def convert(bag: Path, out: Path, refine: str) -> None:
     """``thermbench convert bag`` thermal-only with the clip's calibration."""
     calib = DATA / 'calib' / 'optris_pi450_ntu_eee_irlab.yml'
@@ -113,7 +121,7 @@ def main() -> int:
                 convert(bag, sequence, 'model')
                 rewrite_linear(sequence, raw)
             else:
-                convert(bag, sequence, spec)
+                convert(bag, sequence, fixed_range(raw) if spec == 'fixed' else spec)
             try:
                 report = run_slam(sequence, out_root=work / 'runs', runs=args.runs, mode='mono')
             except SlamError:  # every run failed: here, never initialised
