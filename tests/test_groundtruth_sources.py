@@ -468,7 +468,24 @@ def _headed_csv(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize('writer', [_tum, _asl, _headed_csv], ids=['tum', 'asl', 'headed_csv'])
+def _rostopic_csv(path: Path) -> Path:
+    """``rostopic echo -p`` of a PoseStamped topic: received 3 ms after each stamp."""
+    fields = ['position.x', 'position.y', 'position.z']
+    fields += ['orientation.x', 'orientation.y', 'orientation.z', 'orientation.w']
+    head = '%time,field.header.seq,field.header.stamp,field.header.frame_id,'
+    lines = [head + ','.join(f'field.pose.{f}' for f in fields)]
+    for i, (ns, p, q) in enumerate(_samples()):
+        values = ','.join(repr(float(v)) for v in (*p, *q))
+        lines.append(f'{ns + 3_000_000},{i},{ns},world,{values}')
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+@pytest.mark.parametrize(
+    'writer',
+    [_tum, _asl, _headed_csv, _rostopic_csv],
+    ids=['tum', 'asl', 'headed_csv', 'rostopic_csv'],
+)
 def test_gt_file_gives_the_same_groundtruth_as_the_topic(tmp_path: Path, writer: Any) -> None:
     bag = rig_bag(tmp_path / 'linked.bag', tf_static=LINKED)
     assert convert(bag, tmp_path / 'topic') == 0

@@ -251,6 +251,97 @@ def test_an_eight_column_csv_without_header_is_refused_with_the_remedy(
     assert _ours(t, est_file)[0] == pytest.approx(ref[0], abs=1e-12)
 
 
+# --- rostopic echo -p CSV -----------------------------------------------------------
+
+#: What ``rostopic echo -p`` names the pose fields of each message type.
+_ROSTOPIC = {
+    'PoseStamped': ('field.pose.position.', 'field.pose.orientation.'),
+    'Odometry': ('field.pose.pose.position.', 'field.pose.pose.orientation.'),
+    'TransformStamped': ('field.transform.translation.', 'field.transform.rotation.'),
+}
+
+
+def _write_rostopic(path: Path, t: Trajectory, kind: str = 'PoseStamped') -> Path:
+    """``rostopic echo -p`` of a pose topic: receive times 5 ms after the stamps, ns."""
+    pos, rot = _ROSTOPIC[kind]
+    head = ['%time', 'field.header.seq', 'field.header.stamp', 'field.header.frame_id']
+    if kind == 'Odometry':
+        head.append('field.child_frame_id')
+    head += [pos + a for a in 'xyz'] + [rot + a for a in 'xyzw']
+    if kind == 'Odometry':
+        head += [f'field.pose.covariance{i}' for i in range(3)]  # 36 in a real file
+    lines = [','.join(head)]
+    for i, (s, p, q) in enumerate(zip(t.stamps_s, t.xyz, t.quat_xyzw, strict=True)):
+        ns = round(s * 1e9)
+        frame = '' if i == 3 else 'world'  # an empty frame_id is a field too
+        row = [str(ns + 5_000_000), str(i), str(ns), frame]
+        row += ['body'] if kind == 'Odometry' else []
+        row += [repr(float(v)) for v in (*p, *q)]
+        row += ['0.0'] * 3 if kind == 'Odometry' else []
+        lines.append(','.join(row))
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+@pytest.mark.parametrize('kind', list(_ROSTOPIC))
+def test_a_rostopic_echo_csv_is_read_by_its_header_at_the_message_stamps(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    # Before: refused as '11 comma-separated columns and no header naming them'.
+    gt = _mocap(n=300)
+    csv = _write_rostopic(tmp_path / 'mocap.csv', gt, kind)
+    t = read_trajectory(csv)
+    np.testing.assert_allclose(t.stamps_s, gt.stamps_s, atol=1e-6)  # header.stamp, not %time
+    np.testing.assert_array_equal(t.xyz, gt.xyz)
+    np.testing.assert_allclose(t.quat_xyzw, gt.quat_xyzw, atol=1e-15)
+    # thermbench ate on it gives evo's APE of the same poses as a TUM file.
+    tum = write(tmp_path / 'gt.txt', gt)
+    est = write(tmp_path / 'est.txt', _camera(gt))
+    ref = _evo_ape(
+        file_interface.read_tum_trajectory_file(tum),
+        file_interface.read_tum_trajectory_file(est),
+    )
+    assert _ours(csv, est)[1] == ref[1]
+    assert _ours(csv, est)[0] == pytest.approx(ref[0], abs=1e-9)
+    assert cli.main(['ate', str(csv), str(est)]) == 0
+    assert capsys.readouterr().err == ''
+
+
+@pytest.mark.parametrize(
+    ('line', 'field', 'value', 'needle'),
+    [
+        (6, 3, None, 'mocap.csv:6: 10 fields where the header names 11'),
+        (8, 4, 'nan?', "mocap.csv:8: field.pose.position.x is not a number ('nan?')"),
+        (1, 4, 'field.pose.place.x', 'mocap.csv: a rostopic echo -p CSV without a pose'),
+    ],
+    ids=['fields', 'number', 'no_pose'],
+)
+def test_a_malformed_rostopic_csv_is_one_line_naming_file_and_line(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    line: int,
+    field: int,
+    value: str | None,
+    needle: str,
+) -> None:
+    gt = _mocap(n=50)
+    csv = _write_rostopic(tmp_path / 'mocap.csv', gt)
+    rows = [r.split(',') for r in csv.read_text().splitlines()]
+    if value is None:
+        del rows[line - 1][field]
+    else:
+        rows[line - 1][field] = value
+    csv.write_text('\n'.join(','.join(r) for r in rows) + '\n')
+    est = write(tmp_path / 'est.txt', _camera(gt))
+    assert cli.main(['ate', str(csv), str(est)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
+    # Only the header: said so.
+    csv.write_text(','.join(rows[0]) + '\n')
+    with pytest.raises(InputError, match='no poses, only the header line'):
+        read_trajectory(csv)
+
+
 def test_a_tum_file_with_commas_is_read_when_said_so(tmp_path: Path) -> None:
     gt = _mocap(n=300)
     path = tmp_path / 'gt.csv'

@@ -3,7 +3,7 @@
 A tracker reports the pose of a rigid body, ``T_world_body``: from a pose topic of the bag
 (``PoseStamped``, ``PoseWithCovarianceStamped``, ``Odometry``, ``TransformStamped``), from
 a tf chain (``--gt-topic /tf:PARENT.CHILD``, CHILD the body) or from a file outside the
-bag (``--gt-file``: TUM, EuRoC/ASL or headed CSV, read by
+bag (``--gt-file``: TUM, EuRoC/ASL, ``rostopic echo -p`` or headed CSV, read by
 ``thermbench.evaluation.formats``). The camera sits somewhere on that body:
 ``T_body_camera`` comes from ``/tf_static`` or from ``--gt-extrinsics``, and the pose
 written is ``T_world_body @ T_body_camera``. When nothing links the two, the conversion is

@@ -52,7 +52,8 @@ def register(sub: Any) -> None:
         help='absolute trajectory error per axis, with coverage, RPE and paper figures',
         description='Compare estimates (trajectory files, BAG:/topic, run-slam run or session '
         'directories) with a ground truth (a trajectory file, BAG:/topic or a sequence '
-        'directory). Files: TUM, EuRoC/ASL CSV (read by its header), KITTI (--format kitti). '
+        'directory). Files: TUM, EuRoC/ASL CSV (read by its header), rostopic echo -p CSV of a '
+        'pose topic, KITTI (--format kitti). '
         'Bags: BAG:/topic (PoseStamped, PoseWithCovarianceStamped, Odometry, '
         'TransformStamped) or BAG:/tf:PARENT.CHILD (sampled at 10 Hz as evo does). ' + _EVO_NOTE,
         epilog=examples(

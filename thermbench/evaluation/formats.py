@@ -3,7 +3,9 @@
 ``read_trajectory`` reads what real ground truth comes as: TUM files (``timestamp tx ty
 tz qx qy qz qw``: ORB-SLAM3's output, the TUM RGB-D benchmark's ground truth), CSV files
 whose header names the columns (EuRoC/ASL ``#timestamp [ns], p_RS_R_x [m], ..., q_RS_w
-[], ...``: quaternion w first), KITTI pose files (12 numbers per line, no stamps) and
+[], ...``: quaternion w first), ``rostopic echo -p`` CSV files of a pose topic (header
+``%time,field.header.seq,field.header.stamp,...,field.pose.position.x,...``: how labs
+often export motion capture), KITTI pose files (12 numbers per line, no stamps) and
 pose topics inside bags (``BAG:/topic``, ``BAG:/tf:parent.child``).
 
 Each file is read on its own terms: stamps in nanoseconds are recognised per file (two
@@ -21,6 +23,7 @@ Deliberately not here: matching, aligning and measuring (``thermbench.evaluation
 
 from __future__ import annotations
 
+import csv
 import logging
 import re
 from dataclasses import dataclass
@@ -50,6 +53,11 @@ _UNIT = re.compile(r'\[([^\]]*)\]')
 _STAMP_NAMES = {'timestamp', 'time', 't', 'stamp', 'ts', 'timestamp_ns', 'time_ns', 'time_s'}
 _POINT = 'geometry_msgs/msg/PointStamped'
 _BAG_SUFFIXES = {'.bag', '.mcap', '.db3'}
+#: ``rostopic echo -p``'s first column: the receive time in nanoseconds.
+ROSTOPIC_TIME = '%time'
+#: The pose fields ``rostopic echo -p`` names, by suffix: PoseStamped and Odometry
+#: (``.position``, ``.orientation``), TransformStamped (``.translation``, ``.rotation``).
+_ROSTOPIC_POSE = (('position', 'orientation'), ('translation', 'rotation'))
 
 
 class UnknownLayoutError(TrajectoryError):
@@ -539,6 +547,8 @@ def read_trajectory(
             msg += '; a trajectory in a bag is BAG:/topic, with a bag that exists'
         raise TrajectoryError(msg)
     table = _read_table(path)
+    if fmt != 'kitti' and table.header and table.header[0] == ROSTOPIC_TIME:
+        return _rostopic(path, table.header, stamp_scale=stamp_scale, name=name, flag=flag)
     columns = _header_columns(table.header)
     layout = fmt if fmt != 'auto' else _detect(path, table, columns, format_flag)
     if layout == 'kitti':
@@ -548,6 +558,71 @@ def read_trajectory(
         return reader(path, table, stamp_scale=stamp_scale, name=name, flag=flag)
     assert columns is not None  # _detect and the line above say so
     return _by_header(path, table, columns, stamp_scale=stamp_scale, name=name, flag=flag)
+
+
+def _rostopic_columns(path: Path, header: list[str]) -> tuple[int, list[int]]:
+    """Where a ``rostopic echo -p`` header puts the stamp and x y z qx qy qz qw."""
+    where = {name: i for i, name in reversed(list(enumerate(header)))}  # the first of a name
+    for position, orientation in _ROSTOPIC_POSE:
+        xyz = [n for n in header if n.endswith(f'.{position}.x')][:1]
+        quat = [n for n in header if n.endswith(f'.{orientation}.x')][:1]
+        if xyz and quat:
+            names = [xyz[0][:-1] + a for a in 'xyz'] + [quat[0][:-1] + a for a in 'xyzw']
+            if all(n in where for n in names):
+                # The message's own stamp; rostopic's receive time only where it has none.
+                stamp = next((n for n in header if n.endswith('.header.stamp')), ROSTOPIC_TIME)
+                return where[stamp], [where[n] for n in names]
+    msg = (
+        f'{path}: a rostopic echo -p CSV without a pose (no field...position.x/y/z with '
+        '.orientation.x/y/z/w, nor .translation with .rotation): export a PoseStamped, '
+        'Odometry or TransformStamped topic, or convert it to TUM (timestamp tx ty tz qx qy '
+        'qz qw)'
+    )
+    raise TrajectoryError(msg)
+
+
+def _rostopic(
+    path: Path, header: list[str], *, stamp_scale: float | None, name: str | None, flag: str
+) -> Trajectory:
+    """A ``rostopic echo -p`` CSV of a pose topic: the message stamps (ns) and poses."""
+    stamp, pose = _rostopic_columns(path, header)
+    text = path.read_text(encoding='utf-8-sig')  # read_table read it just before
+    values: list[list[float]] = []
+    numbers: list[int] = []
+    # csv, not read_table's split: an empty field (a frame_id '') is a column too.
+    seen_header = False
+    for number, fields in enumerate(csv.reader(text.splitlines()), start=1):
+        if not seen_header or not ''.join(fields).strip() or fields[0].startswith('#'):
+            seen_header = seen_header or fields[:1] == [ROSTOPIC_TIME]
+            continue
+        if len(fields) != len(header):
+            msg = f'{path}:{number}: {len(fields)} fields where the header names {len(header)}'
+            raise TrajectoryError(msg)
+        row = []
+        for i in (stamp, *pose):
+            try:
+                row.append(float(fields[i]))
+            except ValueError:
+                msg = f'{path}:{number}: {header[i]} is not a number ({fields[i]!r})'
+                raise TrajectoryError(msg) from None
+        values.append(row)
+        numbers.append(number)
+    if not values:
+        msg = f'{path}: no poses, only the header line'
+        raise TrajectoryError(msg)
+    array = np.array(values)
+    return _finish(
+        path,
+        array[:, 0],
+        array[:, 1:4],
+        array[:, 4:8],
+        numbers,
+        stamp_scale=stamp_scale,
+        unit_ns=True,  # rostopic writes ROS times as integer nanoseconds
+        name=_default_name(path) if name is None else name,
+        path=path,
+        flag=flag,
+    )
 
 
 def _detect(

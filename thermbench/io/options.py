@@ -371,8 +371,8 @@ class ConvertOptions:
         extrinsics: ``T_thermal_depth`` (YAML/JSON), overriding tf_static.
         gt_extrinsics: ``T_body_camera``, the image camera in the tracked body's frame (a
             file as ``extrinsics``, or ``identity``), overriding tf_static.
-        gt_file: Ground truth from a TUM, EuRoC/ASL or headed CSV file (the tracked body
-            in the world) instead of a topic of the bag.
+        gt_file: Ground truth from a TUM, EuRoC/ASL, ``rostopic echo -p`` or headed CSV
+            file (the tracked body in the world) instead of a topic of the bag.
         gt_time_offset_s: Seconds added to the ground-truth stamps (any source).
         keep_raw: Also write the 16-bit raw frames (``thermal_raw/``).
         salvage: Read a truncated MCAP up to the break.
@@ -551,8 +551,9 @@ class ConvertOptions:
         default=None,
         metadata=meta(
             metavar='FILE',
-            help='ground truth from a file instead of the bag: TUM, EuRoC/ASL CSV, or a CSV '
-            'whose header names timestamp,x,y,z,qx,qy,qz,qw (the tracked body in the world)',
+            help='ground truth from a file instead of the bag: TUM, EuRoC/ASL CSV, rostopic '
+            'echo -p CSV, or a CSV whose header names timestamp,x,y,z,qx,qy,qz,qw (the '
+            'tracked body in the world)',
         ),
     )
     gt_time_offset_s: float = field(
