@@ -205,6 +205,10 @@ def test_a_suite_draws_only_the_members_of_the_sequence_its_ground_truth_is_of(
     capsys.readouterr()
     report = json.loads((tmp_path / 'out' / 'two' / 'report.json').read_text())
     assert report['figure_title'].startswith('bright_line | two: median run of each pipeline | ')
+    member = report['members']['bright_line_4s']['figure_title']
+    assert member.startswith(
+        'bright_line | bright_line_4s: ORB-SLAM3 RGB-D on thermal 160x128, 1 run |'
+    )
     md = (tmp_path / 'out' / 'two' / 'report.md').read_text()
     assert 'Not drawn (recorded on other sequences): dark_circle_4s.' in md
     assert 'median run of each pipeline on bright_line; ground truth of bright_line_4s.' in md

@@ -642,7 +642,8 @@ def execute(plan: Plan, *, out_root: Path = Path('out'), force: bool = False) ->
             shutil.rmtree(figures)
         figures.mkdir()
         image, _ = _image_seen(out, plan)
-        made_by = f'{pipe.name}: {slam_name(plan.slam.mode, image)}, {len(result.runs)} runs'
+        runs = f'{len(result.runs)} run' + ('s' if len(result.runs) != 1 else '')
+        made_by = f'{pipe.name}: {slam_name(plan.slam.mode, image)}, {runs}'
         title = figure_title(_sequence_name(plan, bag), made_by, result.runs)
         groundtruth = read_tum(seq / 'groundtruth.txt')
         figure_files = write_figures(figures, groundtruth, result.runs, title=title)

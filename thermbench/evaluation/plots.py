@@ -15,8 +15,9 @@ figure is registered anywhere. Every style is passed explicitly: nothing is read
 written to the user's home or matplotlib rc files (unlike evo, whose settings file is
 written on first import).
 
-Deliberately not here: computing errors (``thermbench.evaluation.trajectory``), figure
-captions (``thermbench.evaluation.report``), and interactive windows.
+Deliberately not here: computing errors (``thermbench.evaluation.trajectory``), the
+words of titles and captions (``thermbench.evaluation.report``, one wording for both),
+and interactive windows.
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 One home for how a result is written down, so that ``thermbench ate``, a pipeline's
 ``report.md``/``report.json``, a suite's comparison and ``regress``'s summary format
-their numbers the same way. Every function here returns text or JSON-ready objects;
+their numbers the same way, and a figure's title and its caption describe it in the
+same words (``figure_title``). Every function here returns text or JSON-ready objects;
 none writes a file (the callers write with ``io.paths.write_atomic``), and none imports
 evo or numpy at import time (``cli/ate.py`` reaches it only in ``run``).
 """
