@@ -52,7 +52,8 @@ def register(sub: Any) -> None:
         help='absolute trajectory error per axis, with coverage, RPE and paper figures',
         description='Compare estimates (trajectory files, BAG:/topic, run-slam run or session '
         'directories) with a ground truth (a trajectory file, BAG:/topic or a sequence '
-        'directory). Files: TUM, EuRoC/ASL CSV (read by its header), KITTI (--format kitti). '
+        'directory). Files: TUM, EuRoC/ASL CSV (read by its header), rostopic echo -p CSV of a '
+        'pose topic, KITTI (--format kitti). '
         'Bags: BAG:/topic (PoseStamped, PoseWithCovarianceStamped, Odometry, '
         'TransformStamped) or BAG:/tf:PARENT.CHILD (sampled at 10 Hz as evo does). ' + _EVO_NOTE,
         epilog=examples(
@@ -161,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
     if args.csv is not None:
         write_result(args.csv, errors_csv(rows))
     if args.plot is not None:
-        from thermbench.evaluation.plots import figure_title, write_figures
+        from thermbench.evaluation.plots import write_figures
+        from thermbench.evaluation.report import figure_title
 
         made = not args.plot.exists()
         title = args.title
@@ -206,7 +208,7 @@ def _record(path: Path) -> dict[str, Any]:
 
 def _made_by(args: argparse.Namespace, sessions: list[tuple[str, SessionAte]]) -> str:
     """What the figures say made the estimates: labels, else ORB-SLAM3's mode per estimate."""
-    from thermbench.evaluation.plots import slam_name
+    from thermbench.evaluation.report import slam_name
 
     runs = {name: len(s.runs) for name, s in sessions}
     names = []
