@@ -1,8 +1,9 @@
 """``thermbench --version`` and ``--help`` start without the heavy libraries.
 
-evo, matplotlib, scipy.spatial, torch and onnxruntime cost seconds to import; a command
-imports them in its ``run``, never to register its flags. Checked in a fresh interpreter
-(``sys.modules`` after each help), since this test process has imported them already.
+evo, matplotlib, scipy.spatial, torch and onnxruntime cost seconds to import, numpy and
+OpenCV a tenth of one; a command imports them in its ``run``, never to register its
+flags. Checked in a fresh interpreter (``sys.modules`` after each help), since this test
+process has imported them already.
 """
 
 from __future__ import annotations
@@ -11,10 +12,15 @@ import json
 import subprocess
 import sys
 import textwrap
+import tomllib
+from importlib import metadata
+from pathlib import Path
+
+import pytest
 
 from thermbench.cli.main import build_parser
 
-HEAVY = ('evo', 'matplotlib', 'scipy.spatial', 'torch', 'onnxruntime')
+HEAVY = ('evo', 'matplotlib', 'scipy', 'torch', 'onnxruntime', 'numpy', 'cv2')
 
 
 def _command_paths() -> list[list[str]]:
@@ -65,6 +71,37 @@ def test_version_and_every_help_import_none_of_the_heavy_libraries() -> None:
     assert first is None, f'thermbench {first[0]} imported {first[1][:5]}'
 
 
+@pytest.mark.parametrize('argv', [['--version'], ['convert', 'bag', '--help']])
+def test_the_entry_point_prints_version_and_convert_help_without_numpy_or_opencv(
+    argv: list[str],
+) -> None:
+    # ``python -m thermbench`` itself, one fresh interpreter per command line.
+    done = _run(f"""
+        import runpy, sys
+        sys.argv = ['thermbench', *{argv!r}]
+        try:
+            runpy.run_module('thermbench', run_name='__main__', alter_sys=True)
+        except SystemExit as end:
+            code = end.code
+        print('exit', code, sorted(m for m in ('numpy', 'cv2') if m in sys.modules))
+    """)
+    assert done.returncode == 0, done.stderr
+    *printed, last = done.stdout.splitlines()
+    assert last == 'exit 0 []'
+    assert printed[0].startswith('thermbench 0.' if argv == ['--version'] else 'usage: ')
+
+
+def test_the_version_is_the_installed_distributions() -> None:
+    import thermbench
+
+    assert thermbench.__version__ == metadata.version('thermbench')
+    pyproject = tomllib.loads((Path(__file__).parents[1] / 'pyproject.toml').read_text())
+    assert 'version' in pyproject['project']['dynamic']
+    assert pyproject['tool']['setuptools']['dynamic']['version'] == {
+        'attr': 'thermbench.__version__'
+    }
+
+
 def test_ctrl_c_while_the_command_modules_load_is_interrupted_exit_130() -> None:
     # A KeyboardInterrupt raised by the import system, as Ctrl-C during a slow import is.
     done = _run("""
@@ -90,12 +127,17 @@ def test_the_names_help_shows_are_the_ones_the_library_uses() -> None:
     from thermbench.io import bagformat, bagwrite
     from thermbench.sim import SCENARIOS
     from thermbench.sim.names import SCENARIO_NAMES
+    from thermbench.thermal import colormap, names, refine
 
     assert tuple(SCENARIOS) == SCENARIO_NAMES
     assert trajectory.ALIGNMENTS is choices.ALIGNMENTS
     assert trajectory.MAX_DT_S == choices.MAX_DT_S
     assert formats.TrajectoryFormat is choices.TrajectoryFormat
     assert bagwrite.COMPRESSIONS is bagformat.COMPRESSIONS
+    # The same methods in the same order with the same lines, and every colour map the
+    # help offers is one this OpenCV build has.
+    assert list(refine.REFINE_METHODS.items()) == list(names.REFINE_METHODS.items())
+    assert colormap.COLORMAPS == names.COLORMAP_NAMES
 
 
 def test_importing_the_pipeline_and_plots_leaves_the_users_backend_and_pyplot_alone() -> None:

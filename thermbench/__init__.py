@@ -31,11 +31,9 @@ results). ``evaluation`` sits above ``slam`` and ``sim`` so that it may read wha
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version('thermbench')
-except PackageNotFoundError:  # pragma: no cover - running from a source tree
-    __version__ = '0.0.0+unknown'
+#: The one place the version is written (pyproject.toml reads it from here): a literal, not
+#: ``importlib.metadata.version``, whose import (email, zipfile, ...) would add ~35 ms to
+#: every command's start.
+__version__ = '0.1.0'
 
 __all__ = ['__version__']

@@ -8,8 +8,7 @@ from typing import Any
 
 from thermbench.cli.flags import add_flag, examples, from_flags
 from thermbench.io.options import ConvertOptions, specs
-from thermbench.thermal.colormap import COLORMAPS
-from thermbench.thermal.refine import REFINE_METHODS
+from thermbench.thermal.names import COLORMAP_NAMES, REFINE_METHODS
 
 _EXAMPLES = (
     'thermbench convert bag examples/data/bright_line.bag bright_line',
@@ -86,7 +85,7 @@ def register(sub: Any) -> None:
         help='the recording: a ROS1 .bag, a ROS2 bag directory or .db3, or an .mcap',
     )
     p.add_argument('out', metavar='OUT', type=Path, help='the sequence directory to write')
-    extra = {'refine': f' {methods}', 'colormap': f' (one of: {", ".join(COLORMAPS)})'}
+    extra = {'refine': f' {methods}', 'colormap': f' (one of: {", ".join(COLORMAP_NAMES)})'}
     groups = {title: p.add_argument_group(title) for title, _ in _LAYOUT if title}
     by_name = {s.name: s for s in specs(ConvertOptions)}
     for title, names in _LAYOUT:

@@ -15,40 +15,15 @@ import numpy as np
 import numpy.typing as npt
 
 from thermbench.errors import InputError
+from thermbench.thermal.names import COLORMAP_NAMES
 
 Image8: TypeAlias = npt.NDArray[np.uint8]
 
 #: ``gray`` leaves the image grey (three equal channels); the rest are OpenCV's maps.
-_NAMES = (
-    'gray',
-    'inferno',
-    'magma',
-    'plasma',
-    'viridis',
-    'cividis',
-    'turbo',
-    'jet',
-    'hot',
-    'bone',
-    'autumn',
-    'winter',
-    'rainbow',
-    'ocean',
-    'summer',
-    'spring',
-    'cool',
-    'hsv',
-    'pink',
-    'parula',
-    'twilight',
-    'twilight_shifted',
-    'deepgreen',
-)
-
 _CV2_MAPS: dict[str, int] = {
     name: getattr(cv2, f'COLORMAP_{name.upper()}')
-    for name in _NAMES
-    if hasattr(cv2, f'COLORMAP_{name.upper()}')
+    for name in COLORMAP_NAMES
+    if name != 'gray' and hasattr(cv2, f'COLORMAP_{name.upper()}')
 }
 
 #: Every colour map ``apply_colormap`` accepts (``gray`` and what this OpenCV build has).
