@@ -167,6 +167,36 @@ def test_run_directory_holds_trajectories_tracking_settings_log_and_counts(
     )
 
 
+def test_concurrent_runs_get_one_opencv_thread_each_unless_the_user_chose(
+    small_sequence: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # What OpenCV starts with in a fresh process of this environment, without the variable.
+    monkeypatch.delenv('OPENCV_FOR_THREADS_NUM', raising=False)
+    default = int(
+        subprocess.run(
+            [sys.executable, '-c', 'import cv2; print(cv2.getNumThreads())'],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+    )
+    if default == 1:
+        pytest.skip('OpenCV starts one thread here anyway (one core)')
+
+    def pools(name: str, runs: int, jobs: int) -> list[int]:
+        session = run_slam(small_sequence, out_root=tmp_path / name, runs=runs, jobs=jobs)
+        assert len(session.succeeded) == runs
+        return [
+            json.loads((Path(r.run_dir) / 'child.json').read_text())['opencv_threads']
+            for r in session.runs
+        ]
+
+    assert pools('two_at_once', runs=2, jobs=2) == [1, 1]
+    assert pools('alone', runs=1, jobs=1) == [default]
+    monkeypatch.setenv('OPENCV_FOR_THREADS_NUM', '3')
+    assert pools('users_choice', runs=2, jobs=2) == [3, 3]
+
+
 # -- bad input: one line, the right exit code, pytest never killed -------------------------
 
 

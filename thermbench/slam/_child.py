@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 from typing import Any, BinaryIO
 
+import cv2
 import numpy as np
 
 from thermbench.io.tum import trajectory_text
@@ -111,6 +112,8 @@ def main(job_path: str) -> int:
         'fed_s': fed_s,
         'initialised': initialised,
         'pace': 'realtime' if realtime else 'none',
+        # The pool OpenCV started with (OPENCV_FOR_THREADS_NUM; run-slam --jobs sets it).
+        'opencv_threads': cv2.getNumThreads(),
     }
     if not initialised:
         # Saving without a single keyframe segfaults ORB-SLAM3: say so instead.

@@ -109,6 +109,10 @@ class SlamJob:
             as ORB-SLAM3 takes them (a binary paces itself, whatever this says).
         children: The registry the child is started through, so that the caller can end
             it (``run-slam`` on Ctrl-C); None: the run's own.
+        opencv_threads: The size of OpenCV's thread pool in the child
+            (``OPENCV_FOR_THREADS_NUM``, which the embedded ORB-SLAM3's own OpenCV reads
+            too); None: OpenCV's default, one thread per core. A value the user set in
+            the environment wins.
 
     """
 
@@ -120,6 +124,19 @@ class SlamJob:
     timeout_s: float | None = None
     pace: Pace = 'none'
     children: Children | None = field(default=None, compare=False, repr=False)
+    opencv_threads: int | None = None
+
+
+#: The environment variable that sizes OpenCV's thread pool when it starts.
+OPENCV_THREADS_ENV = 'OPENCV_FOR_THREADS_NUM'
+
+
+def child_env(job: SlamJob, **extra: str) -> dict[str, str]:
+    """The environment ORB-SLAM3 runs in: this process's, ``extra``, and ``job.opencv_threads``."""
+    env = {**os.environ, **extra}
+    if job.opencv_threads is not None:
+        env.setdefault(OPENCV_THREADS_ENV, str(job.opencv_threads))
+    return env
 
 
 @dataclass

@@ -55,7 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from thermbench.errors import InputError
-from thermbench.slam.backend import Launch, Mode, SlamJob, SlamResult, execute
+from thermbench.slam.backend import Launch, Mode, SlamJob, SlamResult, child_env, execute
 from thermbench.slam.frames import listing_name
 from thermbench.slam.runs import CAMERA_TRAJECTORY, KEYFRAME_TRAJECTORY
 
@@ -204,6 +204,7 @@ class BinaryBackend:
             [str(exe), *map(str, _check_inputs(job))],
             name=f'ORB-SLAM3 ({exe.name})',
             cwd=job.run_dir,
+            env=child_env(job),
             guard=True,
             remedy=_HOW_TO_FIX,
         )

@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import sys
 from typing import Any
 
 from thermbench.errors import InputError
-from thermbench.slam.backend import Launch, Mode, SlamJob, SlamResult, execute
+from thermbench.slam.backend import Launch, Mode, SlamJob, SlamResult, child_env, execute
 
 INSTALL_HINT = "pip install 'thermbench[orbslam3]'"
 
@@ -60,7 +59,7 @@ class EmbeddedBackend:
         )
         launch = Launch(
             [sys.executable, '-m', 'thermbench.slam._child', str(spec)],
-            env={**os.environ, 'PYTHONUNBUFFERED': '1'},
+            env=child_env(job, PYTHONUNBUFFERED='1'),
             own_child=True,
         )
         return execute(job, launch)

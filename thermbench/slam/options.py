@@ -39,7 +39,8 @@ class SlamOptions:
         mode: ``rgbd`` or ``mono``; ``rgbd`` needs a sequence with depth (in a pipeline,
             ``[convert] depth`` other than ``none``).
         runs: How many times ORB-SLAM3 runs (it is not deterministic).
-        jobs: Runs at once.
+        jobs: Runs at once; with more than one, each run's OpenCV uses one thread
+            (``OPENCV_FOR_THREADS_NUM=1`` unless set already).
         timeout_s: Seconds one run may take.
         pace: How the embedded backend feeds frames: ``realtime`` (at the sequence's
             frame rate, as the binary examples do) or ``none`` (as fast as ORB-SLAM3 takes
@@ -77,7 +78,13 @@ class SlamOptions:
     )
     jobs: int = field(
         default=1,
-        metadata=meta(metavar='J', help='runs in parallel', rule=ONE_OR_MORE, table_default=2),
+        metadata=meta(
+            metavar='J',
+            help='runs in parallel; with J > 1 each run gets OPENCV_FOR_THREADS_NUM=1 '
+            '(unless set already): OpenCV thread pools of concurrent runs wait on each other',
+            rule=ONE_OR_MORE,
+            table_default=2,
+        ),
     )
     timeout_s: float = field(
         default=600.0,

@@ -357,6 +357,7 @@ def run_slam(
             pace=pace,
             frame_stamps_s=tuple(f.stamp_s for f in list_frames(sequence, mode)),
             runs=runs,
+            opencv_threads=1 if min(jobs, runs) > 1 else None,
         )
         reports = _run_all(context, runs=runs, jobs=jobs)
         # Every path written into the session names it as it will be called.
@@ -505,6 +506,11 @@ class _Session:
     stop: threading.Event = field(default_factory=threading.Event, compare=False)
     #: Runs planned, and the terminal rows of their progress bars (``slam.watch``).
     runs: int = 1
+    #: OpenCV's pool in each child (``SlamJob.opencv_threads``): 1 when runs share the
+    #: cores, since ORB-SLAM3 barely uses the pool (0.02 of 3.5 CPU s in a run measured
+    #: alone) and every ``parallel_for`` waits for a worker the other runs' threads keep
+    #: off the cores; None: OpenCV's default.
+    opencv_threads: int | None = None
     bars: BarRows = field(default_factory=BarRows, compare=False)
 
 
@@ -570,6 +576,7 @@ def _one_run(session: _Session, index: int, children: Children) -> RunReport | N
         timeout_s=session.timeout_s,
         pace=session.pace,
         children=children,
+        opencv_threads=session.opencv_threads,
     )
     report = RunReport(index=index, run_dir=str(run_dir), ok=False)
     started = time.perf_counter()
