@@ -16,7 +16,6 @@ import json
 import logging
 import math
 import os
-import tempfile
 from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -360,6 +359,8 @@ def check_writable(outputs: Sequence[Path], *, folders: Sequence[Path] = ()) -> 
 
 
 def _probe(folder: Path) -> str | None:
+    import tempfile  # here, not at the top: --help need not pay for it (nor for random)
+
     if not folder.is_dir():
         return f'{folder} is not a directory'
     try:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import sys
 from dataclasses import asdict
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -109,6 +108,8 @@ def _row(t: TopicInfo) -> tuple[str, str, str, str, str, str]:
 
 
 def _time(ns: int | None) -> str:
+    from datetime import UTC, datetime  # here, not at the top: --help need not pay for it
+
     if ns is None:
         return '-'
     stamp = datetime.fromtimestamp(ns / 1e9, tz=UTC).strftime('%Y-%m-%d %H:%M:%S.%f')
