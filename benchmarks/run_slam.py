@@ -18,9 +18,11 @@ session's part (CLI start, checks, summary: run-slam's wall less its runs' ``wal
 and each run's part (a run's ``wall_s`` less a bare loop).
 
 Then ``--jobs``: 4 runs with ``--jobs 1`` and with ``--jobs 2``; the speed-up is bounded
-by min(jobs, cores / cores of one run), and the achieved speed-up is printed as a share
-of that bound. Every line carries the load average beside it: on a loaded machine the
-ratios taken in one run mean more than the seconds.
+by min(jobs, cores / cores of one run), and the achieved speed-up is printed as a share of
+that bound and of the issue's (cores / 1.62, one run's cores on a quiet machine), with the
+involuntary context switches a run suffers in each (what concurrent runs cost each other;
+other load adds to both). Every line carries the load average beside it: on a loaded
+machine the ratios taken in one run mean more than the seconds.
 """
 
 from __future__ import annotations
@@ -70,11 +72,17 @@ def _children_cpu() -> float:
     return u.ru_utime + u.ru_stime
 
 
+def _children_preempted() -> int:
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_nivcsw
+
+
 def run_slam(
     seq: Path, out: Path, runs: int, jobs: int, tree: Path = _ROOT
-) -> tuple[float, float, Path]:
-    """run-slam (of ``tree``) as a new process: (wall s, CPU s of it and its children, session)."""
+) -> tuple[float, float, Path, int]:
+    """run-slam (of ``tree``) as a new process: (wall s, CPU s of it and its children,
+    session, involuntary context switches of it and its children)."""
     env = {**os.environ, 'PYTHONPATH': str(tree)}
+    switches = _children_preempted()
     cpu, t0 = _children_cpu(), time.perf_counter()
     subprocess.run(
         [sys.executable, '-c', _CLI, 'run-slam', str(seq), '--runs', str(runs),
@@ -82,7 +90,8 @@ def run_slam(
         check=True, capture_output=True, env=env,
     )  # fmt: skip
     wall = time.perf_counter() - t0
-    return wall, _children_cpu() - cpu, (out / seq.name / 'latest').resolve()
+    session = (out / seq.name / 'latest').resolve()
+    return wall, _children_cpu() - cpu, session, _children_preempted() - switches
 
 
 def bare(vocab: Path, settings: Path, seq: Path, out: Path) -> tuple[float, float]:
@@ -118,7 +127,7 @@ def main() -> int:
         frames = sum(1 for _ in (seq / 'associations.txt').open())
         vocab = default_vocabulary()
         # One run first: its settings.yaml is what the bare loop gets too.
-        _, _, first = run_slam(seq, tmp / 'warm', 1, 1)
+        first = run_slam(seq, tmp / 'warm', 1, 1)[2]
         settings = first / 'settings.yaml'
         print(f'{frames} frames of {args.bag.name}, {args.runs} runs, best of {args.repeat}, '
               f'{cores} cores, load {_load():.1f} at the start')  # fmt: skip
@@ -131,7 +140,7 @@ def main() -> int:
             bs.append((sum(w for w, _ in walls), sum(c for _, c in walls), (load + _load()) / 2))
             for name, tree in trees.items():
                 load = _load()
-                wall, cpu, session = run_slam(seq, tmp / f'{name}{k}', args.runs, 1, tree)
+                wall, cpu, session, _ = run_slam(seq, tmp / f'{name}{k}', args.runs, 1, tree)
                 rs[name].append((wall, cpu, session, (load + _load()) / 2))
         b_wall, b_cpu, b_load = min(bs, key=lambda b: b[0])
         n = args.runs
@@ -176,6 +185,13 @@ def main() -> int:
               f'{j1[0]:8.2f} {speedup:6.2f}x {load2:5.1f}')  # fmt: skip
         print(f'{"--jobs 2 speed-up (ref: bound min(2, cores / cores of a run))":58s} '
               f'{speedup:8.2f} {bound:8.2f} {speedup / bound:6.0%}  {load2:5.1f}')  # fmt: skip
+        # The issue's bound takes one run's cores as measured on a quiet machine (1.62).
+        fixed = min(2.0, cores / 1.62)
+        print(f'{"--jobs 2 speed-up (ref: issue bound min(2, cores / 1.62))":58s} '
+              f'{speedup:8.2f} {fixed:8.2f} {speedup / fixed:6.0%}  {load2:5.1f}')  # fmt: skip
+        # Preemptions are what concurrent runs cost each other, whatever else runs beside.
+        print(f'{"involuntary context switches a run: --jobs 2 (ref: --jobs 1)":58s} '
+              f'{j2[3] / 4:8.0f} {j1[3] / 4:8.0f} {j2[3] / j1[3]:6.2f}x {load2:5.1f}')  # fmt: skip
     return 0
 
 
