@@ -102,11 +102,51 @@ def pose_matrix(translation: npt.ArrayLike, quat_xyzw: npt.ArrayLike) -> FloatAr
     return t
 
 
-def matrix_to_pose(t: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Translation and ``(qx, qy, qz, qw)`` quaternion (``qw >= 0``) of a 4x4 transform."""
-    from scipy.spatial.transform import Rotation  # scipy.spatial: 0.25 s to import
+#: A rotation whose Gram matrix is within this of the identity is orthogonal to scipy's
+#: ``from_matrix`` too (it allows 1e-12 off the diagonal, 1e-5 on it): it takes such a
+#: matrix by its formula alone, as ``rotation_quat`` does.
+ORTHOGONAL_ATOL = 1e-13
 
-    q = Rotation.from_matrix(t[:3, :3]).as_quat()
+
+def rotation_quat(matrix: npt.ArrayLike) -> FloatArray:
+    """The unit quaternion of one orthogonal 3x3 rotation matrix (the most stable of four formulas).
+
+    scipy's ``Rotation.from_matrix(m).as_quat()`` for an orthogonal ``m``, in its order of
+    operations (the same bits; tests/test_evaluation_trajectory.py checks). scipy first
+    makes a matrix that is not orthogonal so by SVD: ``matrix_to_pose`` leaves those to it.
+    """
+    m = np.asarray(matrix, dtype=np.float64)
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    choice = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], trace]))
+    q = np.empty(4)
+    if choice == 3:
+        q[0], q[1], q[2] = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
+        q[3] = 1 + trace
+    else:
+        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
+        q[i] = 1 - trace + 2 * m[i, i]
+        q[j] = m[j, i] + m[i, j]
+        q[k] = m[k, i] + m[i, k]
+        q[3] = m[k, j] - m[j, k]
+    out: FloatArray = q / np.linalg.norm(q)
+    return out
+
+
+def matrix_to_pose(t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Translation and ``(qx, qy, qz, qw)`` quaternion (``qw >= 0``) of a 4x4 transform.
+
+    scipy's quaternion (the same bits): by ``rotation_quat`` for an orthogonal rotation
+    with a positive determinant (every pose of a tracker or a simulation), which spares
+    the 0.25 s import of ``scipy.spatial`` and its per-call overhead; anything else
+    (scipy orthogonalises it, or refuses it) by scipy itself.
+    """
+    r = np.asarray(t, dtype=np.float64)[:3, :3]
+    if np.all(np.abs(r @ r.T - np.eye(3)) <= ORTHOGONAL_ATOL) and np.linalg.det(r) > 0:
+        q = rotation_quat(r)
+    else:
+        from scipy.spatial.transform import Rotation  # scipy.spatial: 0.25 s to import
+
+        q = Rotation.from_matrix(r).as_quat()
     if q[3] < 0:
         q = -q
     return t[:3, 3].copy(), q

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from thermbench.geometry import quat_matrix
+from thermbench.geometry import quat_matrix, rotation_quat
 
 if TYPE_CHECKING:
     import numpy.typing as npt
@@ -70,18 +70,5 @@ def apply(q: Array, vectors: Array) -> Array:
 
 
 def from_matrix(matrix: Array) -> Array:
-    """The unit quaternion of one 3x3 rotation matrix (the most stable of four formulas)."""
-    m = np.asarray(matrix, dtype=np.float64)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    choice = int(np.argmax([m[0, 0], m[1, 1], m[2, 2], trace]))
-    q = np.empty(4)
-    if choice == 3:
-        q[0], q[1], q[2] = m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]
-        q[3] = 1 + trace
-    else:
-        i, j, k = choice, (choice + 1) % 3, (choice + 2) % 3
-        q[i] = 1 - trace + 2 * m[i, i]
-        q[j] = m[j, i] + m[i, j]
-        q[k] = m[k, i] + m[i, k]
-        q[3] = m[k, j] - m[j, k]
-    return q / np.linalg.norm(q)
+    """The unit quaternion of one 3x3 rotation matrix (``thermbench.geometry.rotation_quat``)."""
+    return rotation_quat(matrix)
