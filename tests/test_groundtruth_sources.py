@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import json
 import logging
+from collections import Counter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -22,11 +23,14 @@ from scipy.spatial.transform import Rotation
 from thermbench.cli.main import main
 from thermbench.evaluation.formats import read_trajectory
 from thermbench.geometry import Intrinsics, matrix_to_pose, pose_matrix
-from thermbench.io.bags import TopicInfo
+from thermbench.io.bags import Bag, TopicInfo
 from thermbench.io.bagwrite import BagWriter, Transform
 from thermbench.io.topics import choose_topics, survey_topics
 from thermbench.sim import SimOptions, simulate
 from thermbench.sim.record import build_scenario
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
 
 CAM = Intrinsics(32, 24, 30.0, 30.0, 15.5, 11.5)
 T0_NS = 1_700_000_000_000_000_000
@@ -388,6 +392,45 @@ def test_gt_topic_tf_chain_is_completed_by_tf_static(tmp_path: Path) -> None:
     assert convert(bag, tmp_path / 'seq', '--gt-topic', f'/tf:world.{BODY}') == 0
     # every mocap sample within the frames' span, not evo's 10 Hz grid
     assert assert_camera_poses(tmp_path / 'seq', T_BODY_CAMERA) >= 4 * FRAMES
+
+
+def test_gt_topic_tf_chain_is_read_in_the_frames_pass(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The chain's /tf messages come with the frames (one pass), not in a pass of their own.
+
+    Only the check before the frames reads /tf by itself, up to its first linking message.
+    """
+    bag = rig_bag(tmp_path / 'tf.bag', poses=(('/tf', 'tf'),), tf_static=LINKED)
+    passes: list[Counter[str]] = []
+    real = Bag.messages
+
+    def counted(self: Bag, topics: Any = None, **window: Any) -> Iterator[tuple[str, int, object]]:
+        seen: Counter[str] = Counter()
+        passes.append(seen)
+        for item in real(self, topics, **window):
+            seen[item[0]] += 1
+            yield item
+
+    monkeypatch.setattr(Bag, 'messages', counted)
+    assert convert(bag, tmp_path / 'seq', '--gt-topic', f'/tf:world.{BODY}') == 0
+    frames_pass = next(p for p in passes if p['/flir_boson/image_raw'] == FRAMES)
+    assert frames_pass['/tf'] == len(mocap_stamps())
+    assert sum(p['/tf'] for p in passes) <= len(mocap_stamps()) + 1
+    assert_camera_poses(tmp_path / 'seq', T_BODY_CAMERA)
+
+
+def test_gt_topic_tf_chain_in_the_frames_pass_writes_what_a_pass_of_its_own_does(
+    tmp_path: Path,
+) -> None:
+    """Byte for byte: ``--start 0`` (a window: the chain read whole on its own) and none."""
+    bag = rig_bag(tmp_path / 'tf.bag', poses=(('/tf', 'tf'),), tf_static=LINKED)
+    spec = f'/tf:world.{BODY}'
+    assert convert(bag, tmp_path / 'one', '--gt-topic', spec) == 0
+    assert convert(bag, tmp_path / 'own', '--gt-topic', spec, '--start', '0') == 0
+    one, own = ((tmp_path / d / 'groundtruth.txt').read_bytes() for d in ('one', 'own'))
+    assert one == own
+    assert len(one.splitlines()) > 4 * FRAMES
 
 
 def test_gt_topic_tf_chain_without_a_link_to_the_camera_is_refused(

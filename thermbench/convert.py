@@ -2,7 +2,7 @@
 
 Reads the bag once in time order: thermal frames (the master clock) are checked for FFC
 freezes, refined to 8 bit and paired with the nearest depth frame, which is re-projected
-into the thermal camera; ground truth (a mocap topic, read in the same pass, a tf chain or
+into the thermal camera; ground truth (a mocap topic or a tf chain, read in the same pass, or
 a file) is moved into the thermal optical frame (``thermbench.groundtruth``). Everything
 streams: a handful of frames are held at any time, PNGs are encoded on a small thread pool,
 and the sequence directory only appears, complete, at the end (see
@@ -514,8 +514,8 @@ class _FrameStream:
     ) -> list[float]:
         """Read, pair and write every frame; fill the report in; the stamps written.
 
-        ``gt``'s topic (when it has one) is read in the same pass: each of its messages
-        goes to ``gt.add``.
+        ``gt``'s topics (a pose topic, or a tf chain's) are read in the same pass: each of
+        their messages goes to ``gt.add``.
 
         Raises:
             InputError: A frame or a ground-truth pose is unusable, or no frame could be
@@ -523,9 +523,8 @@ class _FrameStream:
 
         """
         image_topic = self.geometry.image_topic
-        gt_topic = gt.topic if gt is not None else None
-        topics = [image_topic] + ([choice.depth] if choice.depth else [])
-        topics += [gt_topic] if gt_topic else []
+        gt_topics = set(gt.topics) if gt is not None else set()
+        topics = [image_topic] + ([choice.depth] if choice.depth else []) + sorted(gt_topics)
         # The bar counts thermal (image) frames, what a user thinks of as the sequence.
         frames = bar(total=bag.topics[image_topic].count, desc=f'convert {bag_path.name}')
         workers = self.opts.workers
@@ -534,9 +533,9 @@ class _FrameStream:
             self._registrars = ThreadPoolExecutor(workers, thread_name_prefix='register')
         try:
             for topic, recv_ns, msg in bag.messages(topics, start_ns=window[0], end_ns=window[1]):
-                if topic == gt_topic:
-                    assert gt is not None  # gt_topic is gt's
-                    gt.add(recv_ns, msg)
+                if topic in gt_topics:
+                    assert gt is not None  # gt_topics are gt's
+                    gt.add(topic, recv_ns, msg)
                     continue
                 t = (stamp_ns(msg) if self.opts.stamp == 'header' else recv_ns) * 1e-9
                 if topic != image_topic:

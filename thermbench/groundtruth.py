@@ -10,11 +10,14 @@ written is ``T_world_body @ T_body_camera``. When nothing links the two, the con
 refused: writing the body's pose as the camera's would be wrong by the lever arm and the
 mounting rotation, without a word.
 
-A pose topic is read in the conversion's one pass over the bag (``PendingGroundtruth``):
-what can refuse it (its type, no message in the window, no link from the tracked body to
-the camera) is settled from the topic's metadata and its first message before any frame
-is read; a pose that cannot be used (NaN, no rotation) stops the conversion where it is
-met, and the sequence writer then leaves nothing behind.
+A pose topic, and a tf chain of a conversion over the whole bag, are read in the
+conversion's one pass over the bag (``PendingGroundtruth``): what can refuse them (the
+type, no message in the window, a chain that does not exist, no link from the tracked body
+to the camera) is settled from the metadata and the first messages before any frame is
+read; a pose that cannot be used (NaN, no rotation) stops the conversion where it is met,
+and the sequence writer then leaves nothing behind. A tf chain with ``--start``/``--end``
+is read whole in a pass of its own, as evo reads it: its poses near the window's edges
+may come from outside the window.
 
 Which frame a pose tracks: the message's ``child_frame_id`` (``Odometry``,
 ``TransformStamped``), CHILD of a tf chain, ``--gt-frame``, else the root of the tf_static
@@ -37,6 +40,7 @@ import numpy as np
 
 from thermbench.errors import InputError
 from thermbench.evaluation.formats import (
+    TfChain,
     Trajectory,
     UnknownLayoutError,
     read_trajectory,
@@ -145,14 +149,16 @@ def warn_unnamed_odometry(choice: TopicChoice, opts: ConvertOptions, bag_name: s
 class PendingGroundtruth:
     """Ground truth checked before the frames are read, its poses collected as they pass.
 
-    A pose topic is read in the conversion's one pass over the bag: ``prepare_groundtruth``
-    settles everything that can refuse it (the message type, a message in the window, the
-    link from the tracked body to the camera, from the topic's first message) and the
-    frame stream hands this object every message of ``topic`` (``add``). A file or a tf
-    chain is read whole up front (``topic`` is None).
+    A pose topic or a tf chain is read in the conversion's one pass over the bag:
+    ``prepare_groundtruth`` settles everything that can refuse it (the message type, a
+    message in the window, the chain's links, the link from the tracked body to the
+    camera, from the first messages) and the frame stream hands this object every message
+    of ``topics`` (``add``). A file, or a tf chain of a windowed conversion, is read whole
+    up front (``topics`` is empty).
 
     Attributes:
-        topic: The bag topic whose messages ``add`` takes; None when nothing is left to read.
+        topics: The bag topics whose messages ``add`` takes (a pose topic; a tf topic and
+            ``/tf_static``); empty when nothing is left to read.
 
     """
 
@@ -168,8 +174,12 @@ class PendingGroundtruth:
         where: str = '',
         bag_stamps: bool = False,
         body: _BodyPoses | None = None,
+        tf_chain: TfChain | None = None,
     ) -> None:
-        self.topic = topic
+        self.topics: list[str] = (
+            tf_chain.topics if tf_chain is not None else [topic] if topic is not None else []
+        )
+        self._tf_chain = tf_chain
         self._source, self._remedy = source, remedy
         self._t_body_camera = t_body_camera
         self._offset_s = offset_s
@@ -178,22 +188,34 @@ class PendingGroundtruth:
         self._stamps: list[float] = []
         self._poses: list[FloatArray] = []
 
-    def add(self, recv_ns: int, message: Any) -> None:
-        """One message of ``topic``, in the bag's order.
+    def add(self, topic: str, recv_ns: int, message: Any) -> None:
+        """One message of ``topics``, in the bag's order.
 
         Raises:
             InputError: The pose holds NaN or no rotation (named by topic and stamp).
 
         """
+        if self._tf_chain is not None:
+            self._tf_chain.add(topic, message)
+            return
         self._stamps.append((recv_ns if self._bag_stamps else stamp_ns(message)) * 1e-9)
         self._poses.append(
             pose_message_to_matrix(message, msgtype=self._msgtype, topic=self._where)
         )
 
     def finish(self) -> Groundtruth:
-        """The camera's poses, in time order."""
+        """The camera's poses, in time order.
+
+        Raises:
+            TrajectoryError: A tf chain is never known at one time (its moving links do
+                not overlap in time).
+
+        """
         body = self._body
-        if body is None:
+        if self._tf_chain is not None:
+            traj = self._tf_chain.trajectory()
+            stamps_s, poses = traj.stamps_s, _matrices(traj)
+        elif body is None:
             order = np.argsort(self._stamps, kind='stable')
             stamps_s = np.asarray(self._stamps)[order]
             poses = np.asarray(self._poses)[order]
@@ -234,6 +256,7 @@ def prepare_groundtruth(  # noqa: PLR0917 - one caller, the convert stage
     """
     camera = bag.topics[image_topic].frame_id or ''
     topic: str | None = None
+    tf_chain: TfChain | None = None
     if opts.gt_file is not None:
         source = f'ground-truth file {opts.gt_file}'
         remedy = 'check --gt-time-offset (seconds added to its stamps)'
@@ -243,7 +266,10 @@ def prepare_groundtruth(  # noqa: PLR0917 - one caller, the convert stage
     elif ':' in choice.gt:
         source = f'ground-truth chain {choice.gt}'
         remedy = 'check --gt-time-offset, or pick another --gt-topic'
-        body = _from_tf(bag, choice.gt)
+        if window == (None, None):
+            tf_chain, body = _tf_chain(bag, choice.gt)
+        else:
+            body = _from_tf(bag, choice.gt)
     else:
         topic = choice.gt
         source = f'ground-truth topic {topic}'
@@ -259,9 +285,10 @@ def prepare_groundtruth(  # noqa: PLR0917 - one caller, the convert stage
         msgtype=bag.topics[topic].msgtype if topic else '',
         where=f'{topic} in {bag.path.name}' if topic else '',
         bag_stamps=opts.stamp == 'bag',
-        # A topic's body holds no poses (the frame pass collects them); a file's or chain's
-        # holds them all.
+        # A topic's body holds no poses (the frame pass collects them); a file's or a
+        # chain read up front holds them all.
         body=None if topic else body,
+        tf_chain=tf_chain,
     )
 
 
@@ -324,6 +351,34 @@ def _topic_body(
         tracked=opts.gt_frame or child or None,
         parent=str(first.header.frame_id).lstrip('/'),
     )
+
+
+def _tf_chain(bag: Bag, spec: str) -> tuple[TfChain, _BodyPoses]:
+    """A tf chain to collect in the frame pass, checked on the bag's first messages.
+
+    The chain's topics are read from the start only until they link PARENT to CHILD
+    through a moving transform (the first messages, as a rule); a chain that never does
+    is refused with the error of reading it whole.
+
+    Raises:
+        TrajectoryError: No such tf topic, frame or chain, or no moving transform in it.
+
+    """
+    where = f'{bag.path}:{spec}'
+    probe = TfChain(bag.topics, spec, where=where, every_message=True)
+    for topic, _, message in bag.messages(probe.topics):
+        probe.add(topic, message)
+        if probe.linked():
+            break
+    else:
+        probe.trajectory()  # raises what is missing
+    return TfChain(bag.topics, spec, where=where, every_message=True), _chain_body(spec)
+
+
+def _chain_body(spec: str) -> _BodyPoses:
+    """What a tf chain tracks (CHILD, in PARENT); the poses left empty."""
+    parent, _, child = spec.partition(':')[2].partition('.')
+    return _BodyPoses(np.empty(0), np.empty((0, 4, 4)), child.lstrip('/'), parent.lstrip('/'))
 
 
 def _from_tf(bag: Bag, spec: str) -> _BodyPoses:

@@ -25,7 +25,7 @@ import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -611,11 +611,14 @@ def read_bag_trajectory(bag_path: Path, topic: str, *, name: str | None = None) 
 
     label = name or f'{Path(bag_path).name}:{topic}'
     where = f'{bag_path}:{topic}'
-    tf_topic, _, chain = topic.partition(':')
+    _, _, chain = topic.partition(':')
     with open_bag(Path(bag_path)) as bag:
         topics = bag.topics
         if chain:
-            return _tf_trajectory(bag, tf_topic, chain, where, label)
+            tf_chain = TfChain(topics, topic, where=where, label=label)
+            for tf_topic, _, message in bag.messages(tf_chain.topics):
+                tf_chain.add(tf_topic, message)
+            return tf_chain.trajectory()
         info = topics.get(topic)
         if info is None:
             msg = f'{bag_path} has no topic {topic}; {_pose_topics(bag_path)}'
@@ -708,40 +711,70 @@ def tf_chain_trajectory(bag: object, spec: str, *, every_message: bool = False) 
         TrajectoryError: No such tf topic or frame, or no moving transform in the chain.
 
     """
-    tf_topic, _, chain = spec.partition(':')
     where = f'{bag.path}:{spec}'  # type: ignore[attr-defined]
-    return _tf_trajectory(bag, tf_topic, chain, where, spec, every_message=every_message)
+    chain = TfChain(bag.topics, spec, where=where, every_message=every_message)  # type: ignore[attr-defined]
+    for topic, _, message in bag.messages(chain.topics):  # type: ignore[attr-defined]
+        chain.add(topic, message)
+    return chain.trajectory()
 
 
-def _tf_trajectory(
-    bag: object,
-    tf_topic: str,
-    chain: str,
-    where: str,
-    label: str,
-    *,
-    every_message: bool = False,
-) -> Trajectory:
-    from thermbench.io.messages import TF_MESSAGE
+class TfChain:
+    """A ``TOPIC:PARENT.CHILD`` tf chain, collected message by message from a bag's pass.
 
-    parent, _, child = chain.partition('.')
-    if not parent or not child:
-        msg = f'{where}: a tf trajectory is /tf:PARENT.CHILD (e.g. /tf:map.base_link)'
-        raise TrajectoryError(msg)
-    topics = bag.topics  # type: ignore[attr-defined]
-    if tf_topic not in topics or topics[tf_topic].msgtype != TF_MESSAGE:
-        tf = ', '.join(t for t, i in topics.items() if i.msgtype == TF_MESSAGE) or 'none'
-        msg = f'{where}: the bag has no tf topic {tf_topic}; its tf topics: {tf}'
-        raise TrajectoryError(msg)
-    links: dict[str, _Link] = {}
-    first_ns: int | None = None
-    wanted = [tf_topic] + (['/tf_static'] if '/tf_static' in topics else [])
-    for topic, _, message in bag.messages(wanted):  # type: ignore[attr-defined]
+    Hand it every message of ``topics`` (the tf topic and ``/tf_static`` when the bag has
+    one) in the bag's order (``add``), then take the chain (``trajectory``): a reader that
+    passes over the bag for other topics anyway (a conversion) collects the chain in the
+    same pass. ``tf_chain_trajectory`` is the pass of its own.
+
+    Args:
+        topics: The bag's topics (``Bag.topics``: name -> info with ``msgtype``).
+        spec: ``/tf:PARENT.CHILD``.
+        where: Names the chain in messages (``bag:spec``).
+        label: The trajectory's name (``spec`` by default).
+        every_message: Sample at the stamps of the chain's moving transforms instead of
+            evo's ``TF_LOOKUP_HZ`` grid.
+
+    Raises:
+        TrajectoryError: ``spec`` is not ``TOPIC:PARENT.CHILD``, or the bag has no such tf
+            topic.
+
+    """
+
+    def __init__(
+        self,
+        topics: dict[str, Any],
+        spec: str,
+        *,
+        where: str,
+        label: str | None = None,
+        every_message: bool = False,
+    ) -> None:
+        from thermbench.io.messages import TF_MESSAGE
+
+        tf_topic, _, chain = spec.partition(':')
+        self.parent, _, self.child = chain.partition('.')
+        self.where, self.label, self.tf_topic = where, label or spec, tf_topic
+        self.every_message = every_message
+        if not self.parent or not self.child:
+            msg = f'{where}: a tf trajectory is /tf:PARENT.CHILD (e.g. /tf:map.base_link)'
+            raise TrajectoryError(msg)
+        if tf_topic not in topics or topics[tf_topic].msgtype != TF_MESSAGE:
+            tf = ', '.join(t for t, i in topics.items() if i.msgtype == TF_MESSAGE) or 'none'
+            msg = f'{where}: the bag has no tf topic {tf_topic}; its tf topics: {tf}'
+            raise TrajectoryError(msg)
+        #: The topics ``add`` takes, in the bag's order.
+        self.topics = [tf_topic] + (['/tf_static'] if '/tf_static' in topics else [])
+        self._links: dict[str, _Link] = {}
+        self._first_ns: int | None = None
+
+    def add(self, topic: str, message: Any) -> None:
+        """One message of ``topics``, in the bag's order."""
         static = topic == '/tf_static'
+        links = self._links
         for tf in message.transforms:
             stamp = int(tf.header.stamp.sec) * 1_000_000_000 + int(tf.header.stamp.nanosec)
-            if not static and first_ns is None:
-                first_ns = stamp
+            if not static and self._first_ns is None:
+                self._first_ns = stamp
             key = tf.child_frame_id.lstrip('/')
             t, r = tf.transform.translation, tf.transform.rotation
             link = links.get(key)
@@ -750,55 +783,79 @@ def _tf_trajectory(
             link.stamps_ns.append(stamp)
             link.xyz.append((t.x, t.y, t.z))
             link.quat.append((r.x, r.y, r.z, r.w))
-    path_up = _tf_path(links, parent.lstrip('/'), child.lstrip('/'), where)
-    moving = [links[c] for c, _ in path_up if not links[c].static]
-    if first_ns is None or not moving:
-        msg = f'{where}: no moving transform between {parent} and {child} on {tf_topic}'
-        raise TrajectoryError(msg)
-    order = {id(link): np.argsort(np.asarray(link.stamps_ns), kind='stable') for link in moving}
-    latest = min(max(link.stamps_ns) for link in moving)
-    earliest = max(min(link.stamps_ns) for link in moving)
-    if every_message:
-        grid = np.unique(np.concatenate([np.asarray(link.stamps_ns) for link in moving]))
-        grid = grid[(grid >= earliest) & (grid <= latest)].astype(np.int64)
-    else:
-        step = 1_000_000_000 // TF_LOOKUP_HZ
-        grid = np.arange(first_ns, latest + 1, step, dtype=np.int64)
-        grid = grid[grid >= earliest]  # tf2 cannot extrapolate back: evo skips those times
-    if not len(grid):
-        msg = f'{where}: the chain {parent} -> {child} is never known at a lookup time'
-        raise TrajectoryError(msg)
-    total = np.tile(np.eye(4), (len(grid), 1, 1))
-    for frame, sign in path_up:
-        link = links[frame]
-        if link.static:
-            one = _matrix(np.asarray(link.xyz[-1:]), np.asarray(link.quat[-1:]))
-            mats = np.repeat(one, len(grid), axis=0)
-        else:
-            idx = order[id(link)]
-            mats = _interpolate(
-                np.asarray(link.stamps_ns, dtype=np.int64)[idx],
-                np.asarray(link.xyz, dtype=np.float64)[idx],
-                np.asarray(link.quat, dtype=np.float64)[idx],
-                grid,
-            )
-        total = total @ (mats if sign > 0 else np.linalg.inv(mats))
-    from scipy.spatial.transform import Rotation  # 0.25 s: only where needed
 
-    rot = Rotation.from_matrix(total[:, :3, :3])
-    return _finish(
-        where,
-        # evo's arithmetic (sec + nanosec * 1e-9), for equal stamps
-        (grid // 1_000_000_000).astype(np.float64) + (grid % 1_000_000_000) * 1e-9,
-        total[:, :3, 3],
-        rot.as_quat(),
-        None,
-        stamp_scale=1.0,
-        unit_ns=False,
-        name=label,
-        path=None,
-        flag='--stamp-scale',
-    )
+    def linked(self) -> bool:
+        """Whether the messages so far link PARENT to CHILD with a moving transform."""
+        try:
+            path_up = _tf_path(self._links, self.parent.lstrip('/'), self.child.lstrip('/'), '')
+        except TrajectoryError:
+            return False
+        return any(not self._links[c].static for c, _ in path_up)
+
+    def trajectory(self) -> Trajectory:
+        """``T_parent_child`` over time, from the messages added.
+
+        Raises:
+            TrajectoryError: No such frame, or no moving transform in the chain.
+
+        """
+        links, where, parent, child = self._links, self.where, self.parent, self.child
+        path_up = _tf_path(links, parent.lstrip('/'), child.lstrip('/'), where)
+        moving = [links[c] for c, _ in path_up if not links[c].static]
+        if self._first_ns is None or not moving:
+            msg = f'{where}: no moving transform between {parent} and {child} on {self.tf_topic}'
+            raise TrajectoryError(msg)
+        grid = self._grid(moving, self._first_ns)
+        total = np.tile(np.eye(4), (len(grid), 1, 1))
+        for frame, sign in path_up:
+            link = links[frame]
+            if link.static:
+                one = _matrix(np.asarray(link.xyz[-1:]), np.asarray(link.quat[-1:]))
+                mats = np.repeat(one, len(grid), axis=0)
+            else:
+                idx = np.argsort(np.asarray(link.stamps_ns), kind='stable')
+                mats = _interpolate(
+                    np.asarray(link.stamps_ns, dtype=np.int64)[idx],
+                    np.asarray(link.xyz, dtype=np.float64)[idx],
+                    np.asarray(link.quat, dtype=np.float64)[idx],
+                    grid,
+                )
+            total = total @ (mats if sign > 0 else np.linalg.inv(mats))
+        from scipy.spatial.transform import Rotation  # 0.25 s: only where needed
+
+        rot = Rotation.from_matrix(total[:, :3, :3])
+        return _finish(
+            where,
+            # evo's arithmetic (sec + nanosec * 1e-9), for equal stamps
+            (grid // 1_000_000_000).astype(np.float64) + (grid % 1_000_000_000) * 1e-9,
+            total[:, :3, 3],
+            rot.as_quat(),
+            None,
+            stamp_scale=1.0,
+            unit_ns=False,
+            name=self.label,
+            path=None,
+            flag='--stamp-scale',
+        )
+
+    def _grid(self, moving: list[_Link], first_ns: int) -> npt.NDArray[np.int64]:
+        """The lookup times: every moving stamp, or evo's grid, where every link is known."""
+        latest = min(max(link.stamps_ns) for link in moving)
+        earliest = max(min(link.stamps_ns) for link in moving)
+        if self.every_message:
+            grid = np.unique(np.concatenate([np.asarray(link.stamps_ns) for link in moving]))
+            grid = grid[(grid >= earliest) & (grid <= latest)].astype(np.int64)
+        else:
+            step = 1_000_000_000 // TF_LOOKUP_HZ
+            grid = np.arange(first_ns, latest + 1, step, dtype=np.int64)
+            grid = grid[grid >= earliest]  # tf2 cannot extrapolate back: evo skips those times
+        if not len(grid):
+            msg = (
+                f'{self.where}: the chain {self.parent} -> {self.child} is never known at a '
+                'lookup time'
+            )
+            raise TrajectoryError(msg)
+        return grid
 
 
 def _tf_path(links: dict[str, _Link], parent: str, child: str, where: str) -> list[tuple[str, int]]:
