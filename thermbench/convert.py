@@ -2,11 +2,11 @@
 
 Reads the bag once in time order: thermal frames (the master clock) are checked for FFC
 freezes, refined to 8 bit and paired with the nearest depth frame, which is re-projected
-into the thermal camera; ground truth (a mocap topic or a tf chain, read in the same pass, or
-a file) is moved into the thermal optical frame (``thermbench.groundtruth``). Everything
-streams: a handful of frames are held at any time, PNGs are encoded on a small thread pool,
-and the sequence directory only appears, complete, at the end (see
-``thermbench.io.tum.SequenceWriter``).
+into the thermal camera; ground truth (a mocap topic or a tf chain, read in the same pass,
+or a file) is moved into the thermal optical frame (``thermbench.groundtruth``).
+Everything streams: a handful of frames are held at any time, each frame is registered and
+encoded on one of a few worker threads (``--workers``), and the sequence directory only
+appears, complete, at the end (see ``thermbench.io.tum.SequenceWriter``).
 
 The CLI (``thermbench convert bag``) and the pipeline layer both call ``convert_bag``.
 """
@@ -17,7 +17,6 @@ import json
 import logging
 import platform
 import time
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -149,7 +148,7 @@ def convert_bag(
             force=force,
             depth_factor=opts.depth_factor,
             keep_raw=opts.keep_raw,
-            workers=opts.workers,
+            workers=0,  # the frame workers encode: each frame's PNGs on its own thread
             depth_gt=depth_model is not None and geometry.depth_cam is not None,
         ) as seq:
             stream = _FrameStream(seq, geometry, stage, opts, report)
@@ -475,11 +474,13 @@ class _Frame:
 class _FrameStream:
     """Step 3: image and depth messages in time order, paired, into the sequence.
 
-    Registration and handing frames to the writer run on one background thread (numpy and
-    OpenCV release the GIL), overlapping with reading and refining; with ``--workers N``
-    of 2 or more, frames are registered on N threads and that thread hands them to the
-    writer in their order. With ``--workers 0`` everything runs in the reading thread, as
-    PNG encoding then does: one thread does it all.
+    Reading, FFC detection and refinement run in order in the calling thread (the refiner
+    has state); each paired frame then goes whole to one of ``--workers N`` threads, which
+    registers its depth and encodes its PNGs (numpy and OpenCV release the GIL), so a
+    frame's arrays stay on one thread and the threads hand nothing to each other. Files
+    are named by their stamps and the lists sorted at the end, so the order in which the
+    workers finish does not show in the sequence. With ``--workers 0`` the calling thread
+    does it all, one frame after another.
     """
 
     def __init__(
@@ -502,7 +503,6 @@ class _FrameStream:
         self.dropped = {'ffc_frozen': 0, 'every': 0, 'no_depth': 0, 'bad_stamp': 0}
         self.stamps: list[float] = []
         self._images = 0  # image frames counted by --every
-        self._registrars: ThreadPoolExecutor | None = None  # --workers 2 or more
 
     def run(
         self,
@@ -528,9 +528,9 @@ class _FrameStream:
         # The bar counts thermal (image) frames, what a user thinks of as the sequence.
         frames = bar(total=bag.topics[image_topic].count, desc=f'convert {bag_path.name}')
         workers = self.opts.workers
-        pool = WorkPool(1 if workers > 0 else 0, limit=4, name='convert')
-        if workers > 1:
-            self._registrars = ThreadPoolExecutor(workers, thread_name_prefix='register')
+        # Two frames in flight per worker: one being worked on, one waiting, so that no
+        # worker idles while the reading thread refines the next frame.
+        pool = WorkPool(workers, limit=2 * workers, name='convert')
         try:
             for topic, recv_ns, msg in bag.messages(topics, start_ns=window[0], end_ns=window[1]):
                 if topic in gt_topics:
@@ -551,9 +551,6 @@ class _FrameStream:
             raise
         finally:
             frames.close()
-            if self._registrars is not None:
-                self._registrars.shutdown(wait=True, cancel_futures=True)
-                self._registrars = None
         self._tally(bag_path)
         return self.stamps
 
@@ -608,10 +605,7 @@ class _FrameStream:
             if self.opts.depth == 'sensor' and pair.other is None:
                 self.dropped['no_depth'] += 1
                 continue
-            registered = None
-            if self._registrars is not None and pair.other is not None:
-                registered = self._registrars.submit(self._register, pair.other)
-            pool.submit(self._write, pair.stamp_s, pair.item, pair.other, registered)
+            pool.submit(self._write, pair.stamp_s, pair.item, pair.other)
             self.stamps.append(pair.stamp_s)
 
     def _register(self, depth_src: npt.NDArray[np.float32]) -> npt.NDArray[np.float32] | None:
@@ -623,18 +617,10 @@ class _FrameStream:
         )
 
     def _write(
-        self,
-        stamp: float,
-        frame: _Frame,
-        depth_src: npt.NDArray[np.float32] | None,
-        registered: Future[npt.NDArray[np.float32] | None] | None = None,
+        self, stamp: float, frame: _Frame, depth_src: npt.NDArray[np.float32] | None
     ) -> None:
-        """Register (or take the registration running on ``registered``) and add the frame."""
-        sensor = None
-        if registered is not None:
-            sensor = registered.result()
-        elif depth_src is not None:
-            sensor = self._register(depth_src)
+        """Register the frame's depth and add the frame (its PNGs encoded here)."""
+        sensor = None if depth_src is None else self._register(depth_src)
         raw = frame.raw if self.opts.keep_raw else None
         if frame.predicted is None:
             self.seq.add(stamp, frame.image, sensor, raw)

@@ -376,8 +376,8 @@ class ConvertOptions:
         gt_time_offset_s: Seconds added to the ground-truth stamps (any source).
         keep_raw: Also write the 16-bit raw frames (``thermal_raw/``).
         salvage: Read a truncated MCAP up to the break.
-        workers: PNG encoding threads, and depth registration threads when 2 or more;
-            0 runs everything in the calling thread.
+        workers: Threads that register and encode frames, each taking whole frames (its
+            depth registered, its PNGs encoded); 0 runs everything in the calling thread.
         crop: ``TOP,BOTTOM,LEFT,RIGHT`` pixels cut from every thermal frame before
             anything else sees it (NUC detection, refinement, models, ``thermal_raw/``),
             e.g. a Boson's telemetry rows. Intrinsics of the cropped size are used as they
@@ -573,7 +573,7 @@ class ConvertOptions:
     workers: int = field(
         default=2,
         metadata=meta(
-            help='PNG encoding threads, and depth registration threads when 2 or more '
+            help='threads registering and encoding frames, each taking whole frames '
             '(default %(default)s); 0: one thread does all the work'
         ),
     )

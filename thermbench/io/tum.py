@@ -103,7 +103,7 @@ def _encode_png(path: Path, image: npt.NDArray[Any]) -> None:
     if not ok:
         msg = f'{path}: OpenCV could not encode the image as PNG'
         raise ThermbenchError(msg)
-    path.write_bytes(buf.tobytes())
+    path.write_bytes(buf)  # the encoder's buffer itself, not a copy of it
 
 
 def _write_error(path: Path, err: OSError) -> InputError:
@@ -262,7 +262,8 @@ class SequenceWriter:
         depth_factor: Depth PNG units per metre (5000 as in TUM).
         keep_raw: Also write the raw 16-bit thermal frames to ``thermal_raw/``.
         depth_gt: Also write ground-truth depth beside predicted depth (``depth_gt/``).
-        workers: Threads encoding PNGs; 0 encodes in the calling thread.
+        workers: Threads encoding PNGs; 0 encodes in the calling thread (``add`` may
+            then be called from several threads at once, each encoding its own frame).
         source: What the sequence was made from (the bag's name), for the list files'
             ``# file:`` line; empty by default, so that the files do not depend on where
             the sequence is written.
@@ -302,6 +303,7 @@ class SequenceWriter:
         self._rgb: dict[str, bool] = {}  # stamp name -> has depth
         self._gt: set[str] = set()  # stamp names with ground-truth depth
         self._pool: WorkPool | None = None
+        self._names = threading.Lock()  # add() from several threads (workers=0)
         self._open = False
 
     def __enter__(self) -> Self:
@@ -392,12 +394,6 @@ class SequenceWriter:
         if self._pool is not None:
             self._pool.raise_failures(block=False)
         name = stamp_name(stamp_s)
-        if name in self._rgb:
-            msg = (
-                f'{self.path}: two frames have the stamp {name}; frames need distinct '
-                'stamps at microsecond resolution'
-            )
-            raise InputError(msg)
         img = np.asarray(image)
         if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
             msg = f'image must be uint8 (H, W) or (H, W, 3), got {img.dtype} {img.shape}'
@@ -428,12 +424,18 @@ class SequenceWriter:
                 msg = f'raw must be uint16 (H, W), got {raw_arr.dtype} {raw_arr.shape}'
                 raise ValueError(msg)
             jobs.append((self.partial / 'thermal_raw' / f'{name}.png', raw_arr))
-        self._rgb[name] = depth_m is not None
-        if depth_gt_m is not None:
-            self._gt.add(name)
+        with self._names:
+            if name in self._rgb:
+                msg = (
+                    f'{self.path}: two frames have the stamp {name}; frames need distinct '
+                    'stamps at microsecond resolution'
+                )
+                raise InputError(msg)
+            self._rgb[name] = depth_m is not None
+            if depth_gt_m is not None:
+                self._gt.add(name)
         for path, array in jobs:
-            # A copy: callers may reuse their buffers for the next frame.
-            self._submit(path, np.array(array, copy=True, order='C'))
+            self._submit(path, array)
 
     def write_text(self, name: str, text: str) -> Path:
         """Write an extra file into the sequence (e.g. ``orbslam3.yaml``) now.
@@ -474,6 +476,9 @@ class SequenceWriter:
 
     def _submit(self, path: Path, array: npt.NDArray[Any]) -> None:
         assert self._pool is not None  # made on entering, like _open
+        # Encoded later: a copy, as callers may reuse their buffers for the next frame.
+        # Encoded now: the caller's array as it is.
+        array = np.array(array, copy=True, order='C') if self.workers else np.asarray(array)
         self._pool.submit(self._encode, path, array)
 
     @staticmethod
