@@ -7,24 +7,26 @@ Simulates a ``uav_corridor`` bag (MCAP, thermal 640x512 and RGB-D 640x480 at 30 
 at 120 Hz; cached by its parameters, since simulating takes minutes), then converts it
 with sensor depth, each conversion in a fresh child process:
 
-- ``thermbench``: ``convert_bag`` with its defaults (temporal refinement, depth registered
-  into the thermal camera on two threads, ground truth, PNGs on two threads);
+- ``thermbench``: ``convert_bag`` with its defaults (temporal refinement in the reading
+  thread, ground truth; each frame's depth registered into the thermal camera and its
+  PNGs encoded on one of two worker threads);
 - ``sequential``: the same ``convert_bag`` with ``workers=0``: the same functions do the
   same work in one thread, one frame after another (the reference the threads are
   measured against). Its sequence is checked to be byte for byte thermbench's (all but
   ``thermbench.json``'s wall time and path).
 
 Prints frames written per second of each, their ratio, CPU per frame, the CPU of the
-busiest thread per frame, and the machine's load (``os.getloadavg``) beside every run:
-the ratio, taken in one run, means more than the absolute numbers on a loaded machine.
+busiest thread per frame, system time, minor page faults, peak RSS, and the machine's
+load (``os.getloadavg``) beside every run: the ratio, taken in one run, means more than
+the absolute numbers on a loaded machine.
 On a machine loaded past its cores no thread overlap shows in wall time, so each run also
 gives the rate its CPU allows on two idle cores: frames / max(busiest thread, CPU / 2),
 an upper bound that perfect overlap would reach. ``--stages`` adds CPU per written frame
 by stage (cumulative CPU time of the stage's function in a profiled sequential run; the
 profiler adds a little to the stages with many Python calls, bag reading most).
-``--workers-scaling`` adds thermbench with ``--workers 1`` and ``2`` (registration on
-one thread, then on two). ``--memory`` adds a
-thermbench run on a bag twice as long, to show peak memory flat in bag length.
+``--workers-scaling`` adds thermbench with ``--workers 1`` and ``2`` (frames on one
+worker thread, then on two). ``--memory`` adds a thermbench run on a bag twice as long,
+to show peak memory flat in bag length.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ wall, cpu = time.perf_counter() - start, time.process_time() - cpu
 done.set()
 sample()
 usage = resource.getrusage(resource.RUSAGE_SELF)
-print(json.dumps({'wall': wall, 'cpu': cpu, 'sys': usage.ru_stime,
+print(json.dumps({'wall': wall, 'cpu': cpu, 'sys': usage.ru_stime, 'minflt': usage.ru_minflt,
                   'busiest': max((v - before.get(k, 0.0) for k, v in threads.items()), default=0.0),
                   'threads': len(threads),
                   'frames': report.frames_written, 'rss_mb': usage.ru_maxrss / 1024,
@@ -163,7 +165,7 @@ def _row(name: str, r: dict[str, float]) -> str:
     return (
         f'{name:11s} {r["frames"]:6.0f} {r["wall"]:7.2f} {r["frames"] / r["wall"]:9.1f} '
         f'{r["cpu"] / r["frames"] * 1000:10.1f} {r["busiest"] / r["frames"] * 1000:10.1f} '
-        f'{_bound(r):8.1f} {r["sys"]:6.2f} {r["rss_mb"]:7.0f} '
+        f'{_bound(r):8.1f} {r["sys"]:6.2f} {r["minflt"] / 1000:7.0f} {r["rss_mb"]:7.0f} '
         f'{r["load_before"]:5.1f}->{r["load_after"]:<5.1f}'
     )
 
@@ -179,7 +181,7 @@ def main() -> None:
     parser.add_argument(
         '--workers-scaling',
         action='store_true',
-        help='also --workers 1 and 2 (registration threads)',
+        help='also --workers 1 and 2 (frame worker threads)',
     )
     parser.add_argument('--cache', type=Path, default=Path(tempfile.gettempdir()) / 'tb-bench')
     args = parser.parse_args()
@@ -194,6 +196,7 @@ def main() -> None:
     print(
         f'{"converter":11s} {"frames":>6s} {"wall s":>7s} {"frames/s":>9s} '
         f'{"CPU ms/frm":>10s} {"busiest ms":>10s} {"2-core fps":>8s} {"sys s":>6s} '
+        f'{"minflt k":>7s} '
         f'{"RSS MB":>7s} load'
     )
     runs: dict[str, list[dict[str, float]]] = {'sequential': [], 'thermbench': []}
