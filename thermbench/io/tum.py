@@ -103,7 +103,7 @@ def _encode_png(path: Path, image: npt.NDArray[Any]) -> None:
     if not ok:
         msg = f'{path}: OpenCV could not encode the image as PNG'
         raise ThermbenchError(msg)
-    path.write_bytes(buf)  # the encoder's buffer itself, not a copy of it
+    path.write_bytes(buf.data)  # the encoder's buffer itself, not a copy of it
 
 
 def _write_error(path: Path, err: OSError) -> InputError:
