@@ -19,7 +19,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from thermbench.sim import SimOptions, simulate
 from thermbench.sim.sensors import _gamma_direct, _gamma_encode
-from thermbench.sim.texture import fbm, value_noise
+from thermbench.sim.texture import LatticeTables, _table_noise, fbm, value_noise
 
 SMALL = {'duration_s': 1.0, 'thermal_size': (160, 128), 'seed': 0}
 LENS = ('plumb_bob', (0.1, -0.05, 0.001, 0.0, 0.0))
@@ -133,3 +133,55 @@ def test_gamma_of_values_outside_the_tables_still_follows_the_formula() -> None:
     linear = np.array([0.25, -0.0, np.nan, 1.0], dtype=np.float32)
     with np.errstate(invalid='ignore'):
         np.testing.assert_array_equal(_gamma_encode(linear), _gamma_direct(linear))
+
+
+@pytest.mark.parametrize(
+    ('lo', 'hi', 'swap'),
+    [
+        # Side by side along v: the columns run along u, each group a band of v.
+        ([[-3.0, 0.0], [10.0, 40.0]], [[40.0, 6.0], [52.0, 43.0]], False),
+        # Side by side along u: the columns run along v.
+        ([[-3.0, -20.0], [100.0, -18.0]], [[2.0, 30.0], [104.0, 25.0]], True),
+    ],
+)
+def test_lattice_tables_interpolate_the_hashed_noise_bit_for_bit(
+    lo: list[list[float]], hi: list[list[float]], swap: bool
+) -> None:
+    rng = np.random.default_rng(8)
+    seeds = np.array([5, 2**32 - 3, 77], dtype=np.uint32)  # the last group has no surface
+    lo_g, hi_g = np.array([*lo, [np.nan, np.nan]]), np.array([*hi, [np.nan, np.nan]])
+    tables = LatticeTables(seeds, lo_g, hi_g, octaves=3)
+    group = rng.integers(0, 2, (60, 70)).astype(np.uint8)
+    u = rng.uniform(lo_g[group, 0], hi_g[group, 0]).astype(np.float32)
+    v = rng.uniform(lo_g[group, 1], hi_g[group, 1]).astype(np.float32)
+    for k in range(3):
+        atlas = tables.atlas(k)
+        assert atlas is not None
+        assert atlas.swap == swap
+        f = np.float32(2**k)
+        got = _table_noise(u * f, v * f, group, atlas)
+        assert got is not None, f'octave {k}: a pixel inside its extent was not in the table'
+        want = value_noise(u * f, v * f, seeds[group] + np.uint32(101 * k))
+        np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+
+
+def test_fbm_hashes_an_octave_whose_pixels_leave_the_tables() -> None:
+    rng = np.random.default_rng(9)
+    seeds = np.array([11, 12], dtype=np.uint32)
+    tables = LatticeTables(seeds, np.array([[0.0, 0.0]] * 2), np.array([[8.0, 8.0]] * 2), 3)
+    group = rng.integers(0, 2, (40, 50)).astype(np.uint8)
+    u = (rng.random((40, 50)) * 8).astype(np.float32)
+    v = (rng.random((40, 50)) * 8).astype(np.float32)
+    u[3, 4] = 300.0  # outside its group's extent
+    v[5, 6] = np.nan  # and a value no table holds
+    assert _table_noise(u, v, group, tables.atlas(0)) is None  # type: ignore[arg-type]
+    group[0, 0] = 2  # a group the tables do not have
+    u[3, 4], v[5, 6] = 1.0, 1.0
+    assert _table_noise(u, v, group, tables.atlas(0)) is None  # type: ignore[arg-type]
+    group[0, 0] = 1
+    assert _table_noise(u, v, group, tables.atlas(0)) is not None  # type: ignore[arg-type]
+    u[3, 4], v[5, 6] = 300.0, np.nan
+    with np.errstate(invalid='ignore'):
+        got = fbm(u, v, seeds[group], octaves=3, lattice=tables, group=group)
+        want = fbm(u, v, seeds[group], octaves=3)
+    np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))

@@ -161,7 +161,8 @@ class Hits:
         distance_m: Euclidean distance from the camera centre; (H, W).
         material: Material index, -1 where nothing was hit; (H, W) int16.
         axis: Normal axis of the surface hit; (H, W) int8.
-        point: World coordinates of the hit; (H, W, 3) float32.
+        point: World coordinates of the hit; (H, W, 3) float32 (from ``cast``, a view of
+            one contiguous plane per coordinate).
 
     """
 
@@ -176,7 +177,7 @@ class Hits:
         x, y, z = self.point[..., 0], self.point[..., 1], self.point[..., 2]
         u = np.where(self.axis == 0, y, x)
         v = np.where(self.axis == 2, y, z)
-        return u.astype(np.float32), v.astype(np.float32)
+        return u.astype(np.float32, copy=False), v.astype(np.float32, copy=False)
 
 
 def _corners(quad: Quad) -> FloatArray:
@@ -287,8 +288,13 @@ def cast(scene: Scene, t_world_cam: FloatArray, camera: Intrinsics) -> Hits:
             np.copyto(axis_hit[win], a, where=hit)
     missed = ~np.isfinite(best)
     safe = np.where(missed, np.float32(0.0), best)
-    point = safe[..., None] * dirs
-    point += origin
+    # One contiguous plane per coordinate (x, y, z), seen as (H, W, 3): the same products
+    # and sums as ``safe[..., None] * dirs + origin``, without a 3-wide inner loop.
+    planes_xyz = np.empty((3, *shape), dtype=np.float32)
+    for k in range(3):
+        np.multiply(safe, planes[k], out=planes_xyz[k])
+        planes_xyz[k] += origin[k]
+    point = planes_xyz.transpose(1, 2, 0)
     distance = safe * ray_length
     distance[missed] = np.inf
     return Hits(best, distance, material, axis_hit, point)

@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
-from thermbench.sim.scene import Hits, Scene
-from thermbench.sim.texture import fbm
+from thermbench.sim.scene import Hits, Quad, Scene
+from thermbench.sim.texture import MAX_GROUPS, LatticeTables, fbm
+
+if TYPE_CHECKING:
+    from thermbench.geometry import FloatArray
 
 F32 = npt.NDArray[np.float32]
 U16 = npt.NDArray[np.uint16]
@@ -41,6 +44,7 @@ class _Materials:
         n = len(scene.materials)
         # Index -1 (a miss) picks the last entry, the value for ``missing``.
         self.index = np.where(hits.material < 0, n, hits.material).astype(np.intp)
+        self._group: npt.NDArray[np.uint8] | None = None
 
     def values(self, attr: str, missing: float) -> F32:
         """The table of ``attr`` per material, ``missing`` last (float32)."""
@@ -57,11 +61,63 @@ class _Materials:
         """``attr`` of each pixel's material, ``missing`` where nothing was hit."""
         return self.take(self.values(attr, missing))
 
-    def texture_seed(self, salt: int) -> npt.NDArray[np.uint32]:
-        """The texture seed of each pixel's material (``salt`` tells the textures apart)."""
+    def texture_seeds(self, salt: int) -> npt.NDArray[np.uint32]:
+        """The texture seed of each material, then the miss (``salt`` tells textures apart)."""
         ids = np.append(np.arange(len(self.scene.materials), dtype=np.int64), -1)
-        seeds = (ids * 7919 + self.scene.seed * 104729 + salt).astype(np.uint32)
-        return self.take(seeds)
+        seeds: npt.NDArray[np.uint32] = (ids * 7919 + self.scene.seed * 104729 + salt).astype(
+            np.uint32
+        )
+        return seeds
+
+    def lattice(
+        self, seeds: npt.NDArray[np.uint32], scale: F32, octaves: int
+    ) -> tuple[LatticeTables | None, npt.NDArray[np.uint8] | None]:
+        """Noise tables of each material's surfaces (``seeds`` and ``scale`` per material,
+        then the miss) and each pixel's material as their group; None where the scene has
+        too many materials for them."""
+        if len(seeds) > MAX_GROUPS:
+            return None, None
+        if self._group is None:
+            self._group = self.index.astype(np.uint8)
+        tables = _lattice_tables(tuple(self.scene.quads), seeds.tobytes(), scale.tobytes(), octaves)
+        return tables, self._group
+
+
+def _texture_extents(quads: tuple[Quad, ...], groups: int) -> tuple[FloatArray, FloatArray]:
+    """The (u, v) range (metres) of each material's surfaces, then of a miss, (groups, 2).
+
+    A miss sees the camera's own position as its surface point (its normal axis is x, so
+    u, v are y, z), so its range is the scene's bounding box; a material without surfaces
+    has none (NaN).
+    """
+    lo = np.full((groups, 2), np.nan)
+    hi = np.full((groups, 2), np.nan)
+    for q in quads:
+        m = q.material
+        lo[m] = np.fmin(lo[m], q.lo)
+        hi[m] = np.fmax(hi[m], q.hi)
+    if quads:
+        corners = np.array([[q.offset, *q.lo] for q in quads] + [[q.offset, *q.hi] for q in quads])
+        axes = np.array([q.axis for q in quads] * 2)
+        world = np.empty_like(corners)
+        for a in range(3):
+            b, c = [k for k in range(3) if k != a]
+            sel = axes == a
+            world[sel, a], world[sel, b], world[sel, c] = corners[sel].T
+        lo[-1], hi[-1] = world.min(axis=0)[1:], world.max(axis=0)[1:]
+    return lo, hi
+
+
+@functools.lru_cache(maxsize=4)
+def _lattice_tables(
+    quads: tuple[Quad, ...], seeds: bytes, scale: bytes, octaves: int
+) -> LatticeTables:
+    """``LatticeTables`` of the materials' surfaces for texture seeds and scales (per
+    material, then the miss), kept for the frames that follow."""
+    seed_table = np.frombuffer(seeds, dtype=np.uint32)
+    scale_table = np.frombuffer(scale, dtype=np.float32).astype(np.float64)
+    lo, hi = _texture_extents(quads, len(seed_table))
+    return LatticeTables(seed_table, lo / scale_table[:, None], hi / scale_table[:, None], octaves)
 
 
 def apparent_temperature(scene: Scene, hits: Hits) -> F32:
@@ -74,12 +130,15 @@ def apparent_temperature(scene: Scene, hits: Hits) -> F32:
     """
     mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
-    seed = mats.texture_seed(1)
+    seeds = mats.texture_seeds(1)
+    seed = mats.take(seeds)
     scale = mats.values('temperature_scale_m', 1.0)
     fine_scale, coarse_scale = mats.take(scale), mats.take(6 * scale)
-    fine = fbm(u / fine_scale, v / fine_scale, seed, octaves=3)
+    tables, group = mats.lattice(seeds, scale, 3)
+    fine = fbm(u / fine_scale, v / fine_scale, seed, octaves=3, lattice=tables, group=group)
     seed += np.uint32(17)
-    coarse = fbm(u / coarse_scale, v / coarse_scale, seed, octaves=2)
+    tables, group = mats.lattice(seeds + np.uint32(17), 6 * scale, 2)
+    coarse = fbm(u / coarse_scale, v / coarse_scale, seed, octaves=2, lattice=tables, group=group)
     # temp + amp * (fine + 2 coarse) + gradient * (z - 1.2) + seam * seam_k, as float32.
     coarse *= np.float32(2.0)
     fine += coarse
@@ -129,9 +188,11 @@ def albedo_rgb(scene: Scene, hits: Hits) -> F32:
     """Visible reflectance per pixel and channel, (H, W, 3) in [0, 1]; misses: ``scene.sky_rgb``."""
     mats = _Materials(scene, hits)
     u, v = hits.surface_uv()
-    seed = mats.texture_seed(2)
-    scale = mats.field('albedo_scale_m', 1.0)
-    pattern = fbm(u / scale, v / scale, seed, octaves=3)
+    seeds = mats.texture_seeds(2)
+    scales = mats.values('albedo_scale_m', 1.0)
+    scale = mats.take(scales)
+    tables, group = mats.lattice(seeds, scales, 3)
+    pattern = fbm(u / scale, v / scale, mats.take(seeds), octaves=3, lattice=tables, group=group)
     # base * (1 + tex * pattern) + seam * seam_albedo, as float32.
     pattern *= mats.field('albedo_texture', 0.0)
     np.add(1, pattern, out=pattern)
