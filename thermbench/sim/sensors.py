@@ -201,7 +201,10 @@ def albedo_rgb(scene: Scene, hits: Hits) -> F32:
     seam *= mats.field('seam_albedo', 0.0)
     pattern += seam
     tints = np.array([m.tint for m in scene.materials] + [scene.sky_rgb], dtype=np.float32)
-    out: F32 = np.multiply(pattern[..., None], mats.take(tints))
+    # pattern[..., None] * tint, one channel at a time (a 3-wide broadcast is slow).
+    out: F32 = np.empty((*pattern.shape, 3), dtype=np.float32)
+    for c in range(3):
+        np.multiply(pattern, mats.take(np.ascontiguousarray(tints[:, c])), out=out[..., c])
     return np.clip(out, 0.0, 1.0, out=out)
 
 
@@ -378,7 +381,9 @@ class ColorSensor:
     def capture(self, scene: Scene, hits: Hits) -> npt.NDArray[np.uint8]:
         """The rgb8 frame for these hits."""
         signal = albedo_rgb(scene, hits)
-        signal *= illuminance(scene, hits)[..., None]
+        light = illuminance(scene, hits)
+        for c in range(3):  # signal *= light[..., None], a channel at a time
+            signal[..., c] *= light
         target = 0.18 / max(float(np.mean(signal)), 1e-6)
         want = float(np.clip(target, 0.05, self.max_gain))
         self._gain = want if self._gain is None else 0.8 * self._gain + 0.2 * want
