@@ -163,6 +163,10 @@ def test_lattice_tables_interpolate_the_hashed_noise_bit_for_bit(
         assert got is not None, f'octave {k}: a pixel inside its extent was not in the table'
         want = value_noise(u * f, v * f, seeds[group] + np.uint32(101 * k))
         np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
+    # fbm checks the finest octave only and reads the coarser ones unchecked.
+    got = fbm(u, v, seeds[group], octaves=3, lattice=tables, group=group)
+    want = fbm(u, v, seeds[group], octaves=3)
+    np.testing.assert_array_equal(got.view(np.uint32), want.view(np.uint32))
 
 
 def test_fbm_hashes_an_octave_whose_pixels_leave_the_tables() -> None:

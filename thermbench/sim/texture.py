@@ -136,18 +136,21 @@ class _Atlas:
     row_group: U8
     cells: F32
 
-    def corners(self, iu: I32, iv: I32, group: U8) -> F32 | None:
-        """The (..., 4) cells of lattice points ``(iu, iv)``; None if one is not in the table."""
+    def corners(self, iu: I32, iv: I32, group: U8, *, check: bool = True) -> F32 | None:
+        """The (..., 4) cells of lattice points ``(iu, iv)``; None if one is not in the table.
+
+        ``check=False`` skips the checks, for points known to be in the table.
+        """
         col, band = (iv, iu) if self.swap else (iu, iv)
         if col.size == 0:
             return None
-        if int(col.min()) < self.col0 or int(col.max()) >= self.col0 + self.cols:
+        if check and (int(col.min()) < self.col0 or int(col.max()) >= self.col0 + self.cols):
             return None
-        if int(band.min()) < self.band_lo or int(band.max()) > self.band_hi:
+        if check and (int(band.min()) < self.band_lo or int(band.max()) > self.band_hi):
             return None
         row = np.take(self.row_offset, group)
         row += band
-        if not np.array_equal(np.take(self.row_group, row, mode='clip'), group):
+        if check and not np.array_equal(np.take(self.row_group, row, mode='clip'), group):
             return None
         row *= np.int32(self.cols)
         row += col
@@ -164,6 +167,12 @@ class LatticeTables:
     ``2^k (u, v)`` with seed ``seeds + 101 k``, as ``fbm`` evaluates it. A group with a
     non-finite extent has no cells. Octaves are built on first use (thread-safe); one
     larger than ``MAX_TABLE_CELLS`` is not built, and ``fbm`` hashes it.
+
+    Octave ``k`` holds the lower-left corners ``floor(2^k lo) - 1 .. floor(2^k hi) + 1``
+    of each group (the column axis: of all groups). ``2^k u`` is exact in float32, so a
+    point whose corner at octave ``K`` lies in that range has ``2^k u`` within one cell of
+    ``[2^k lo, 2^k hi]`` for every ``k < K``: its corners there are in the table too, on
+    each axis the table spans the same way (``fbm`` relies on this).
     """
 
     def __init__(self, seeds: U32, lo: FloatArray, hi: FloatArray, octaves: int) -> None:
@@ -243,13 +252,14 @@ class LatticeTables:
         )
 
 
-def _table_noise(u: F32, v: F32, group: U8, atlas: _Atlas) -> F32 | None:
-    """``value_noise`` of ``(u, v)`` from ``atlas``; None where a pixel is not in it."""
+def _table_noise(u: F32, v: F32, group: U8, atlas: _Atlas, *, check: bool = True) -> F32 | None:
+    """``value_noise`` of ``(u, v)`` from ``atlas``; None where a pixel is not in it
+    (``check=False``: every pixel is known to be in it)."""
     u, v = np.broadcast_arrays(u, v)
     fu, fv = np.floor(u), np.floor(v)
     with np.errstate(invalid='ignore'):  # NaN or out of range: caught by the bounds
         iu, iv = fu.astype(np.int32), fv.astype(np.int32)
-    q = atlas.corners(iu, iv, group)
+    q = atlas.corners(iu, iv, group, check=check)
     if q is None:
         return None
     su = _fade(np.subtract(u, fu, out=fu))
@@ -282,13 +292,31 @@ def fbm(
     seed), octaves are interpolated from the tables where every pixel lies in them: the
     same bytes as hashing.
     """
+    atlases = [None if lattice is None else lattice.atlas(k) for k in range(octaves)]
+    finest: F32 | None = None
+    finest_swap: bool | None = None
+    last = atlases[-1] if atlases else None
+    if last is not None and group is not None:
+        # The finest octave first, checked: a pixel in its group's cells there is in them
+        # at every coarser octave laid out the same way (``LatticeTables``), unchecked.
+        f = 2.0 ** (octaves - 1)
+        uk, vk = (u, v) if octaves == 1 else (u * f, v * f)
+        finest = _table_noise(uk, vk, group, last)
+        finest_swap = last.swap if finest is not None else None
     total: F32 | None = None
     amp, freq, norm = 1.0, 1.0, 0.0
     for k in range(octaves):
-        # The first octave's factors are 1 (and its sum starts from 0): exact, so skipped.
-        uk, vk = (u, v) if k == 0 else (u * freq, v * freq)
-        atlas = None if lattice is None else lattice.atlas(k)
-        noise = None if atlas is None or group is None else _table_noise(uk, vk, group, atlas)
+        atlas = atlases[k]
+        if k == octaves - 1 and finest is not None:
+            noise: F32 | None = finest
+        else:
+            # The first octave's factors are 1 (and its sum starts from 0): exact, skipped.
+            uk, vk = (u, v) if k == 0 else (u * freq, v * freq)
+            noise = None
+            # (The finest octave is not tried again where its check failed.)
+            if atlas is not None and group is not None and (k < octaves - 1 or last is None):
+                known = finest_swap is not None and atlas.swap == finest_swap
+                noise = _table_noise(uk, vk, group, atlas, check=not known)
         if noise is None:
             noise = value_noise(uk, vk, seed if k == 0 else seed + np.uint32(101 * k))
         if k == 0:  # noise is a new array (never -0.0, so 0 + noise is noise)
