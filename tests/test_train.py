@@ -415,6 +415,46 @@ def test_init_starts_from_a_checkpoint_and_refuses_another_network(
     assert not (tmp_path / 'other').exists()  # nothing half-written
 
 
+def test_freeze_holds_parts_at_init_while_the_rest_trains(
+    tiny_sequence: Path, tmp_path: Path
+) -> None:
+    base = train(config_from_dict(_tiny_config(tiny_sequence, tmp_path / 'base', steps=2)))
+    tuned = _tiny_config(tiny_sequence, tmp_path / 'tuned', steps=3)
+    tuned['train']['init'] = str(base.best)  # type: ignore[index]
+    tuned['train']['freeze'] = ['trn', 'encoder']  # type: ignore[index]
+    result = train(config_from_dict(tuned))
+    before = torch.load(base.best, weights_only=False)['model_state']
+    after = torch.load(result.last, weights_only=False)['model_state']
+    frozen = [k for k in before if k.startswith(('trnet.', 'encoder.'))]
+    # Weights and BatchNorm statistics (running means, variances, batch counts) alike.
+    assert any('running_mean' in k for k in frozen)
+    for k in frozen:
+        assert torch.equal(before[k], after[k]), k
+    moved = [k for k in before if k not in frozen and not torch.equal(before[k], after[k])]
+    assert any(k.startswith('head.') for k in moved)
+    assert any(k.startswith('rb.') for k in moved)
+
+
+@pytest.mark.parametrize(
+    ('freeze', 'model', 'match'),
+    [
+        (['trefnet'], {}, r"freeze \['trefnet'\]: this network has no such part; use some of trn"),
+        (['trn'], {'trn': False}, r"freeze \['trn'\].*use some of encoder, recurrent, decoder$"),
+        (['recurrent'], {'recurrent': 'none'}, 'no such part'),
+        ('trn', {}, 'give a list'),
+        (['trn', 'encoder', 'recurrent', 'decoder'], {}, 'nothing would be trained'),
+    ],
+)
+def test_config_refuses_a_freeze_of_no_part_or_of_every_part(
+    freeze: object, model: dict[str, object], match: str
+) -> None:
+    data = _tiny_config(Path('seq'), Path('out'), steps=1)
+    data['model'].update(model)  # type: ignore[attr-defined]
+    data['train']['freeze'] = freeze  # type: ignore[index]
+    with pytest.raises(InputError, match=match):
+        config_from_dict(data)
+
+
 def test_an_equalising_model_exports_and_matches_pytorch(tmp_path: Path) -> None:
     cfg = ModelConfig(
         encoder='resnet8',

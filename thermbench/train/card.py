@@ -82,6 +82,14 @@ def predict_onnx(onnx_path: Path, seq: Sequence, *, threads: int = 2) -> np.ndar
     return out
 
 
+_PART_NAMES = {
+    'trn': 'T-RefNet',
+    'encoder': 'the encoder',
+    'recurrent': 'the recurrent block',
+    'decoder': 'the decoder',
+}
+
+
 def _rendering(cfg: dict[str, Any], width: int, height: int) -> str:
     """How the run's ``[data.simulate]`` sequences were rendered, in words."""
     sim = cfg.get('data', {}).get('simulate') or {}
@@ -165,7 +173,9 @@ def bundle(
             f'{c.trn_plateau}, gain at most {c.trn_max_gain})'
         )
     init = ckpt.get('init') or ''
-    start = f'Started from the weights of `{init}` (fine-tuning), then ' if init else ''
+    held = ' and '.join(_PART_NAMES[p] for p in cfg.get('train', {}).get('freeze') or ())
+    how = f'fine-tuning; {held} held at them, `[train] freeze`' if held else 'fine-tuning'
+    start = f'Started from the weights of `{init}` ({how}), then ' if init else ''
     card = f"""# {name}
 
 {architecture(model)}.

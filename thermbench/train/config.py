@@ -6,7 +6,7 @@
 [data.augment]     # Augment: gain, offset, gradient, noise, hflip
 [loss]             # LossWeights: silog, ssim, ordering, smoothness, ...
 [optim]            # lr, weight_decay, batch, clip_length, steps, grad_clip, warmup
-[train]            # output, seed, threads, log_every, checkpoint_every, val_every
+[train]            # output, seed, threads, log_every, checkpoint_every, val_every, init, freeze
 ```
 
 Paths are relative to the working directory (like the CLI's own path options), so one
@@ -32,6 +32,8 @@ Encoder = Literal['efficientnet_b0', 'mobilenet', 'resnet8']
 Recurrent = Literal['convgru', 'reservoir', 'none']
 ENCODERS: tuple[Encoder, ...] = ('efficientnet_b0', 'mobilenet', 'resnet8')
 RECURRENTS: tuple[Recurrent, ...] = ('convgru', 'reservoir', 'none')
+# The parts of a network ``[train] freeze`` can hold at their initial values.
+PARTS = ('trn', 'encoder', 'recurrent', 'decoder')
 
 
 @dataclass(frozen=True)
@@ -205,6 +207,9 @@ class RunConfig:
         init: A checkpoint whose weights the run starts from (fine-tuning; a fresh
             optimiser and schedule); '' starts from random weights. Its network must have
             the same parameters, which parameter-free settings (``trn_bins``) may differ in.
+        freeze: Parts of the network (``PARTS``) that keep their initial weights and
+            BatchNorm statistics: with ``init``, e.g. ``['trn']`` retrains the depth
+            while T-RefNet's refined image stays exactly the initial model's.
 
     """
 
@@ -215,6 +220,7 @@ class RunConfig:
     checkpoint_every: int = 100
     val_every: int = 200
     init: str = ''
+    freeze: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -289,14 +295,32 @@ def config_from_dict(data: dict[str, Any], *, base: Path = Path()) -> TrainConfi
     if data_cfg.simulate is not None:
         check_seeds(list(data_cfg.simulate.seeds), '[data.simulate] seeds')
         check_seeds(list(data_cfg.simulate.val_seeds), '[data.simulate] val_seeds')
+    run: RunConfig = _build(RunConfig, dict(data.get('train', {})), 'train')
+    _check_freeze(run.freeze, model)
     return TrainConfig(
         model=model,
         data=data_cfg,
         loss=_build(LossWeights, dict(data.get('loss', {})), 'loss'),
         optim=_build(OptimConfig, dict(data.get('optim', {})), 'optim'),
-        train=_build(RunConfig, dict(data.get('train', {})), 'train'),
+        train=run,
         base=base,
     )
+
+
+def _check_freeze(freeze: tuple[str, ...], model: ModelConfig) -> None:
+    """Refuse ``[train] freeze`` entries the network has no part for, or all of its parts."""
+    if not isinstance(freeze, tuple):
+        msg = f'[train] freeze {freeze!r}: give a list, e.g. freeze = [{PARTS[0]!r}]'
+        raise InputError(msg)
+    absent = {'trn': not model.trn, 'recurrent': model.recurrent == 'none'}
+    if bad := [p for p in freeze if p not in PARTS or absent.get(p, False)]:
+        msg = f'[train] freeze {bad}: this network has no such part; use some of ' + ', '.join(
+            p for p in PARTS if not absent.get(p, False)
+        )
+        raise InputError(msg)
+    if all(p in freeze for p in PARTS if not absent.get(p, False)):
+        msg = f'[train] freeze {list(freeze)}: nothing would be trained; leave a part out'
+        raise InputError(msg)
 
 
 def load_config(path: Path, overrides: dict[str, dict[str, Any]] | None = None) -> TrainConfig:

@@ -398,6 +398,35 @@ class DepthNet(nn.Module):
         self.full = _UpBlock(cin, 1, dec[0])
         self.head = nn.Conv2d(dec[0], 1, 3, 1, 1)
         self.stride = 2 ** (len(channels))
+        self.frozen: list[nn.Module] = []
+
+    def part(self, name: str) -> list[nn.Module]:
+        """The modules of one of ``config.PARTS`` (empty where the network has none)."""
+        modules: dict[str, list[nn.Module | None]] = {
+            'trn': [self.trnet],
+            'encoder': [self.encoder],
+            'recurrent': [self.rb],
+            'decoder': [self.up, self.full, self.head],
+        }
+        return [m for m in modules[name] if m is not None]
+
+    def freeze(self, names: tuple[str, ...]) -> None:
+        """Hold the parts ``names`` at their current weights (``[train] freeze``).
+
+        Their parameters stop requiring gradients and their BatchNorms run on their
+        running statistics, which then stay as they are (``train()`` keeps them so).
+        """
+        self.frozen = [m for name in names for m in self.part(name)]
+        for m in self.frozen:
+            m.requires_grad_(False)
+            m.eval()
+
+    def train(self, mode: bool = True) -> DepthNet:
+        """As ``nn.Module.train``, leaving frozen parts in eval mode."""
+        super().train(mode)
+        for m in self.frozen:
+            m.eval()
+        return self
 
     @property
     def state_names(self) -> tuple[str, ...]:

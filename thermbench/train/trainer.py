@@ -233,6 +233,7 @@ def train(config: TrainConfig, *, resume: bool = False, log: TextIO | None = Non
     model = build_model(mc)
     if config.train.init and not (resume and last.exists()):
         _init_from(model, config.path(config.train.init))
+    model.freeze(config.train.freeze)
     params = [p for p in model.parameters() if p.requires_grad]
     optim = torch.optim.AdamW(params, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
     step, wall, best_abs_rel = 0, 0.0, math.inf
