@@ -111,17 +111,24 @@ def is_whole(row: Row) -> bool:
     return row['largest'] is not None and float(row['largest']) >= WHOLE
 
 
-def scenarios(text: str) -> dict[str, int]:
-    """``NAME[:SEED],...`` -> {name: seed}; a name alone takes its held-out seed above."""
-    picked: dict[str, int] = {}
+def scenarios(text: str) -> list[tuple[str, int]]:
+    """``NAME[:SEED],...`` -> [(name, seed)]; a name alone takes its held-out seed above.
+
+    One scenario may come with several seeds (``uav_corridor:701,uav_corridor:702``); the
+    same pair twice is refused.
+    """
+    picked: list[tuple[str, int]] = []
     for item in filter(None, (part.strip() for part in text.split(','))):
         name, _, seed = item.partition(':')
         if not seed and name not in SCENARIOS:
             raise argparse.ArgumentTypeError(f'{name}: give its seed, as {name}:702')
         try:
-            picked[name] = int(seed) if seed else SCENARIOS[name]
+            pair = (name, int(seed) if seed else SCENARIOS[name])
         except ValueError:
             raise argparse.ArgumentTypeError(f'{item}: the seed must be an integer') from None
+        if pair in picked:
+            raise argparse.ArgumentTypeError(f'{name}:{pair[1]} is given twice')
+        picked.append(pair)
     return picked
 
 
@@ -160,7 +167,7 @@ def main() -> int:
     parser.add_argument(
         '--scenarios',
         type=scenarios,
-        default=dict(SCENARIOS),
+        default=list(SCENARIOS.items()),
         help='NAME[:SEED],... (default dark_circle:700,uav_corridor:701)',
     )
     parser.add_argument(
@@ -195,7 +202,7 @@ def main() -> int:
         refine_model = ['--refine-model', args.refine_model] if args.refine_model else []
         print('| variant | scenario (seed) | run | tracked | maps | largest map | ATE m | whole |')
         print('|---|---|---|---|---|---|---|---|')
-        for scenario, seed in args.scenarios.items():
+        for scenario, seed in args.scenarios:
             base = f'{scenario}_{seed}_{args.duration:g}s_{args.size}'
             bag = work / f'{base}.bag'
             if not (args.reuse and bag.exists()):
