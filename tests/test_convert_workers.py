@@ -1,6 +1,6 @@
 """``--workers``: however many threads register and encode, the sequence is the same bytes.
 
-Also the failure paths of the registration threads: a failed registration stops the
+Also the failure paths of the frame workers: a failed registration stops the
 conversion with its own error and leaves nothing behind.
 """
 
