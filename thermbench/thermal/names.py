@@ -1,9 +1,10 @@
 """The refinement methods and colour maps by name, without numpy or OpenCV: what
 ``thermbench convert bag --help`` lists.
 
-``thermbench.thermal.refine.REFINE_METHODS`` and ``thermbench.thermal.colormap.COLORMAPS``
-are the registries the conversion uses; they hold exactly these names (and the same
-lines), which ``tests/test_cli_startup.py`` checks. Nothing here refines or colours.
+The refiner classes of ``thermbench.thermal.refine`` take their ``description`` from
+here, and ``thermbench.thermal.colormap.COLORMAPS`` keeps those of these maps the OpenCV
+build has; ``tests/test_cli_startup.py`` checks that the registries the conversion uses
+hold exactly these names. Nothing here refines or colours.
 """
 
 from __future__ import annotations

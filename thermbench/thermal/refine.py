@@ -46,6 +46,7 @@ import numpy as np
 import numpy.typing as npt
 
 from thermbench.errors import InputError
+from thermbench.thermal.names import REFINE_METHODS as METHOD_HELP
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -224,7 +225,7 @@ class MinMax(Refiner):
     """
 
     name = 'minmax'
-    description = 'per-frame linear min..max stretch (FLIR basic AGC, bit-exact)'
+    description = METHOD_HELP['minmax']
 
     def __call__(self, frame: Frame) -> Image8:
         frame = _check_frame(frame)
@@ -240,7 +241,7 @@ class Percentile(Refiner):
     """Per-frame linear stretch between two percentiles of the frame (nearest rank)."""
 
     name = 'percentile'
-    description = 'per-frame linear stretch between two percentiles (1-99 %)'
+    description = METHOD_HELP['percentile']
     params = (
         Param('lo', float, 1.0, _percent, 'low percentile, mapped to 0'),
         Param('hi', float, 99.0, _percent, 'high percentile, mapped to 255'),
@@ -268,7 +269,7 @@ class Fixed(Refiner):
     """
 
     name = 'fixed'
-    description = 'fixed linear window LO,HI in raw counts (radiometric cameras)'
+    description = METHOD_HELP['fixed']
     params = (
         Param('lo', int, None, _counts, 'counts mapped to 0'),
         Param('hi', int, None, _counts, 'counts mapped to 255'),
@@ -349,10 +350,7 @@ class Temporal(Refiner):
     """
 
     name = 'temporal'
-    description = (
-        'default: time-smoothed plateau histogram equalisation + CLAHE; follows '
-        'drift and scene smoothly, robust to hot and cold objects'
-    )
+    description = METHOD_HELP['temporal']
     params = (
         Param('alpha', float, 0.1, _unit_interval, 'smoothing per frame (1 = no memory)'),
         Param('plateau', float, 2.0, _positive, 'histogram clip, times the mean bin height'),
@@ -474,7 +472,7 @@ class Rearrange(Refiner):
     """
 
     name = 'rearrange'
-    description = 'histogram rearrangement (empty bins removed) + CLAHE (Shin et al. 2022)'
+    description = METHOD_HELP['rearrange']
     params = (
         Param('bins', int, 256, _at_least(2), 'histogram bins over the frame range'),
         Param('clip', float, 2.0, _non_negative, 'CLAHE clip limit (0: off)'),
@@ -535,7 +533,7 @@ class Clahe(_Filter8):
     """OpenCV's CLAHE; a RAW16 frame is first stretched by ``percentile`` (1-99 %)."""
 
     name = 'clahe'
-    description = 'CLAHE, local contrast (RAW16 input: percentile stretch first)'
+    description = METHOD_HELP['clahe']
     params = (
         Param('clip', float, 2.0, _positive, 'clip limit'),
         Param('tiles', int, 8, _at_least(1), 'tiles per image side'),
@@ -559,7 +557,7 @@ class Equalize(_Filter8):
     """
 
     name = 'equalize'
-    description = 'global histogram equalisation (RAW16 input: percentile stretch first)'
+    description = METHOD_HELP['equalize']
 
     def filter(self, image: Image8) -> Image8:
         return _u8(cv2.equalizeHist(image))
@@ -569,7 +567,7 @@ class Gaussian(_Filter8):
     """Gaussian blur (suppresses temporal noise before feature extraction)."""
 
     name = 'gaussian'
-    description = 'Gaussian blur (RAW16 input: percentile stretch first)'
+    description = METHOD_HELP['gaussian']
     params = (Param('sigma', float, 1.0, _positive, 'standard deviation in pixels'),)
 
     def __init__(self, sigma: float = 1.0) -> None:
@@ -584,7 +582,7 @@ class Bilateral(_Filter8):
     """Edge-preserving bilateral filter."""
 
     name = 'bilateral'
-    description = 'edge-preserving bilateral filter (RAW16 input: percentile stretch first)'
+    description = METHOD_HELP['bilateral']
     params = (
         Param('d', int, 5, _diameter, 'neighbourhood diameter in pixels'),
         Param('sigma_color', float, 20.0, _positive, 'range sigma in grey levels'),
